@@ -1,0 +1,120 @@
+"""The ``slidepm`` command: argument parsing and printing only."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from . import __version__
+from .case import STAGES, CaseError, load_case
+from .freefem import FreeFemError, FreeFemNotFound
+from .pipeline import StageFailed, run_case
+
+CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
+
+EXIT_CASE_ERROR, EXIT_STAGE_FAILED, EXIT_NO_FREEFEM, EXIT_INTERRUPTED = 2, 3, 4, 130
+
+
+def shipped_cases() -> dict[str, Path]:
+    return {p.parent.name: p for p in sorted(CASES_DIR.glob("*/case.toml"))}
+
+
+def resolve_case_path(text: str) -> Path:
+    """A path to a case file or folder, or the name of a shipped case."""
+    path = Path(text)
+    if path.exists():
+        return path
+    shipped = shipped_cases()
+    if text in shipped:
+        return shipped[text]
+    return path  # load_case reports it missing, with the fix
+
+
+def _cmd_validate(args) -> int:
+    case = load_case(resolve_case_path(args.case), args.set or [])
+    print(f"{case.path}: valid; stages {', '.join(case.stages)}")
+    return 0
+
+
+def _cmd_run(args) -> int:
+    case = load_case(resolve_case_path(args.case), args.set or [])
+    stages = args.stages or case.stages
+    summary = run_case(case, Path(args.out), stages, make_figures=not args.no_figures)
+    run_dir = Path(args.out) / case.name
+    print(f"summary: {run_dir / 'summary.json'}")
+    for stage, entry in summary["stages"].items():
+        figs = entry.get("figures", {})
+        keys = [k for k, v in figs.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
+        shown = ", ".join(f"{k} = {figs[k]:.4g}" for k in keys[:6])
+        print(f"  {stage}: {entry.get('status')}; {shown}")
+    return 0
+
+
+def _cmd_list(args) -> int:
+    import tomllib
+
+    for name, path in shipped_cases().items():
+        try:
+            title = tomllib.loads(path.read_text()).get("case", {}).get("title", "")
+        except tomllib.TOMLDecodeError:
+            title = "(unreadable)"
+        print(f"{name:24s} {title}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="slidepm", description=(
+        "SLIDE-PM: how badly would a mud flow from this slope damage this building? "
+        "Three FreeFEM models: slope instability, propagation and impact, structure."))
+    parser.add_argument("--version", action="version", version=f"slidepm {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    p_run = sub.add_parser("run", help="run a case's stages", description=(
+        "Run the stages of CASE (a case .toml, its folder, or a shipped case name) and write "
+        "runs/<case>/<stage>/ and runs/<case>/summary.json."))
+    p_run.add_argument("case")
+    p_run.add_argument("--out", default="runs", help="folder for run results (default: runs)")
+    p_run.add_argument("--stages", nargs="+", choices=STAGES, help="run only these stages")
+    p_run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                       help="override a case key, e.g. --set seepage.table_depth=3 (repeatable)")
+    p_run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p_run.set_defaults(func=_cmd_run)
+
+    p_val = sub.add_parser("validate", help="check a case file without running anything",
+                           description="Check CASE: keys, types, units, ranges, geometry.")
+    p_val.add_argument("case")
+    p_val.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
+    p_val.set_defaults(func=_cmd_validate)
+
+    p_list = sub.add_parser("list", help="list the shipped cases", description="List cases/.")
+    p_list.set_defaults(func=_cmd_list)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except CaseError as exc:
+        print(f"invalid case ({len(exc.problems)} problem{'s' if len(exc.problems) != 1 else ''}):",
+              file=sys.stderr)
+        for problem in exc.problems:
+            print(f"  - {problem}", file=sys.stderr)
+        return EXIT_CASE_ERROR
+    except FreeFemNotFound as exc:
+        print(str(exc), file=sys.stderr)
+        return EXIT_NO_FREEFEM
+    except StageFailed as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        print(f"finished stages are kept; see {exc.summary_path}", file=sys.stderr)
+        return EXIT_STAGE_FAILED
+    except FreeFemError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_STAGE_FAILED
+    except KeyboardInterrupt:
+        print("interrupted: finished stages are kept in the run folder", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

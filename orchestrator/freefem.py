@@ -1,0 +1,322 @@
+"""Running FreeFem++: finding it, its environment, ``params.idp``, time limits, error mapping.
+
+Nothing here knows about a particular stage. A stage prepares a run folder (mesh, params),
+then calls :func:`run_script`, which copies the solver script and the shared library into the
+folder, writes ``rerun.sh`` (the single command that repeats the run by hand), runs FreeFem++
+without a shell under a wall-clock limit, streams its output to ``freefem.log`` and turns a
+failure into a :class:`FreeFemError` quoting FreeFEM's own error line.
+"""
+from __future__ import annotations
+
+import math
+import os
+import re
+import shutil
+import signal
+import subprocess
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+PACKAGE_ROOT = Path(__file__).resolve().parent.parent
+SCRIPTS_DIR = PACKAGE_ROOT / "freefem_scripts"
+LIB_DIR = SCRIPTS_DIR / "lib"
+
+#: Where Debian and Ubuntu put FreeFEM's plugins and its ``.idp`` library; their
+#: ``/etc/freefem++.pref`` points elsewhere, so we set the paths ourselves.
+SYSTEM_LOAD_DIRS = ("/usr/lib/freefem++", "/usr/lib/x86_64-linux-gnu/freefem++")
+SYSTEM_INCLUDE_DIRS = ("/usr/include/freefem++/idp",)
+
+#: Lines a script prints to report progress: ``slidepm-progress: <done> <total> <text>``.
+PROGRESS_PREFIX = "slidepm-progress:"
+
+INSTALL_HINT = (
+    "FreeFem++ was not found. Install it with\n"
+    "    sudo apt-get install freefem++ libfreefem++ libfreefem++-dev\n"
+    "(or run `make setup`), or point SLIDEPM_FREEFEM at the FreeFem++ executable."
+)
+
+
+class FreeFemError(RuntimeError):
+    """A FreeFem++ run that did not finish normally."""
+
+    kind = "failed"
+
+    def __init__(self, script: Path, returncode: int | None, error_line: str, log_path: Path):
+        self.script = Path(script)
+        self.returncode = returncode
+        self.error_line = error_line
+        self.log_path = Path(log_path)
+        super().__init__(self._message())
+
+    def _message(self) -> str:
+        return (
+            f"FreeFem++ {self.kind} in {self.script.name} (return code {self.returncode}): "
+            f"{self.error_line or 'no error line in the log'}; full log: {self.log_path}"
+        )
+
+
+class FreeFemNotFound(FreeFemError):
+    kind = "not found"
+
+    def __init__(self, detail: str = ""):
+        self.script = Path("-")
+        self.returncode = None
+        self.error_line = detail
+        self.log_path = Path("-")
+        RuntimeError.__init__(self, INSTALL_HINT + (f"\n({detail})" if detail else ""))
+
+
+class FreeFemCompileError(FreeFemError):
+    kind = "compile error"
+
+
+class FreeFemLoadError(FreeFemError):
+    kind = "plugin/include load error"
+
+
+class FreeFemRuntimeError(FreeFemError):
+    kind = "runtime error"
+
+
+class FreeFemTimeout(FreeFemError):
+    kind = "time limit exceeded"
+
+
+_ERRORS_BY_CODE = {1: FreeFemCompileError, 2: FreeFemLoadError, 8: FreeFemRuntimeError}
+
+
+def find_freefem() -> str:
+    """Path of the FreeFem++ executable: ``$SLIDEPM_FREEFEM`` if set, else ``FreeFem++`` on PATH."""
+    override = os.environ.get("SLIDEPM_FREEFEM")
+    if override:
+        if Path(override).is_file() and os.access(override, os.X_OK):
+            return override
+        raise FreeFemNotFound(f"SLIDEPM_FREEFEM={override} is not an executable file")
+    for name in ("FreeFem++", "freefem++"):
+        found = shutil.which(name)
+        if found:
+            return found
+    raise FreeFemNotFound()
+
+
+def freefem_environment(extra_include: Sequence[Path] = ()) -> dict[str, str]:
+    """The process environment with FF_LOADPATH and FF_INCLUDEPATH set (separator ``;``)."""
+    env = dict(os.environ)
+    load = [d for d in SYSTEM_LOAD_DIRS if Path(d).is_dir()]
+    include = [str(p) for p in extra_include] + [str(LIB_DIR)]
+    include += [d for d in SYSTEM_INCLUDE_DIRS if Path(d).is_dir()]
+    if env.get("FF_LOADPATH"):
+        load.append(env["FF_LOADPATH"])
+    if env.get("FF_INCLUDEPATH"):
+        include.append(env["FF_INCLUDEPATH"])
+    env["FF_LOADPATH"] = ";".join(load)
+    env["FF_INCLUDEPATH"] = ";".join(include)
+    return env
+
+
+# ---------------------------------------------------------------------------------------------
+# params.idp
+# ---------------------------------------------------------------------------------------------
+_IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9]+$")  # FreeFEM ignores one-letter macro names
+
+ParamValue = int | float | bool | Sequence[float] | Sequence[int]
+
+
+def _format_real(value: float, name: str) -> str:
+    value = float(value)
+    if not math.isfinite(value):
+        raise ValueError(f"parameter {name} is not a finite number: {value}")
+    return repr(value) if value != int(value) or abs(value) >= 1e15 else f"{value:.1f}"
+
+
+def format_params(values: Mapping[str, ParamValue], header: str = "") -> str:
+    """FreeFEM source declaring each value; only numbers and arrays of numbers are accepted."""
+    lines = ["// Generated by slidepm: numbers only, no user text. Edit the case file instead."]
+    if header:
+        lines += [f"// {line}" for line in header.splitlines()]
+    for name, value in values.items():
+        if not _IDENTIFIER.match(name):
+            raise ValueError(f"parameter name {name!r} is not a FreeFEM identifier of 2+ chars")
+        if isinstance(value, bool):
+            lines.append(f"bool {name} = {'true' if value else 'false'};")
+        elif isinstance(value, int):
+            lines.append(f"int {name} = {value};")
+        elif isinstance(value, float):
+            lines.append(f"real {name} = {_format_real(value, name)};")
+        elif isinstance(value, (list, tuple)) or hasattr(value, "tolist"):
+            items = list(value.tolist() if hasattr(value, "tolist") else value)
+            if not items:
+                # FreeFEM has no empty array literal; an array of size 0 is declared so.
+                kind = "int" if name.endswith("Int") else "real"
+                lines.append(f"{kind}[int] {name}(0);")
+            elif all(isinstance(v, (int,)) and not isinstance(v, bool) for v in items):
+                lines.append(f"int[int] {name} = [{', '.join(str(v) for v in items)}];")
+            else:
+                body = ", ".join(_format_real(v, name) for v in items)
+                lines.append(f"real[int] {name} = [{body}];")
+        else:
+            raise TypeError(f"parameter {name}: unsupported type {type(value).__name__}")
+    return "\n".join(lines) + "\n"
+
+
+def write_params(path: Path, values: Mapping[str, ParamValue], header: str = "") -> Path:
+    path = Path(path)
+    path.write_text(format_params(values, header))
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# running
+# ---------------------------------------------------------------------------------------------
+@dataclass
+class RunInfo:
+    script: Path
+    script_source: Path
+    workdir: Path
+    log_path: Path
+    elapsed: float  # wall time, s
+    returncode: int
+
+
+_ERROR_PATTERNS = [
+    re.compile(r"(Exec error.*|Error line.*|.*[Ee]rror\s*:.*|Assertion fail.*|.*Compile error.*)"),
+    re.compile(r".*(load: .*|Load error.*|Error load.*)"),
+]
+
+
+def extract_error_line(log_text: str) -> str:
+    """The most informative error line of a FreeFEM log (FreeFEM writes errors to stdout)."""
+    lines = [ln.rstrip() for ln in log_text.splitlines()
+             if ln.strip() and not ln.startswith("# slidepm")]
+    for i, line in enumerate(lines):
+        if "Compile error" in line or "Error line number" in line:
+            context = " ".join(l.strip() for l in lines[max(0, i - 1): i + 2])
+            return re.sub(r"\s+", " ", context)[:400]
+    for pattern in _ERROR_PATTERNS:
+        for line in lines:
+            m = pattern.search(line)
+            if m and "err code" not in line:
+                return line.strip()[:400]
+    for line in lines:
+        if "err code" in line:
+            return line.strip()[:400]
+    return lines[-1][:400] if lines else ""
+
+
+def resolve_script(name: str, override_dirs: Sequence[Path] = ()) -> Path:
+    """The script to run: an engineer's edited copy in an override folder wins over ours."""
+    for folder in override_dirs:
+        candidate = Path(folder) / name
+        if candidate.is_file():
+            return candidate
+    candidate = SCRIPTS_DIR / name
+    if not candidate.is_file():
+        raise FileNotFoundError(f"no FreeFEM script {name} in {SCRIPTS_DIR}")
+    return candidate
+
+
+def _copy_library(workdir: Path) -> None:
+    target = workdir / "lib"
+    target.mkdir(exist_ok=True)
+    for idp in LIB_DIR.glob("*.idp"):
+        shutil.copy2(idp, target / idp.name)
+
+
+def _write_rerun(workdir: Path, script_name: str, executable: str) -> None:
+    load = ";".join(d for d in SYSTEM_LOAD_DIRS if Path(d).is_dir())
+    include = ";".join(["lib"] + [d for d in SYSTEM_INCLUDE_DIRS if Path(d).is_dir()])
+    text = (
+        "#!/bin/sh\n"
+        "# Re-runs this stage by hand, exactly as slidepm ran it.\n"
+        'cd "$(dirname "$0")"\n'
+        f"FF_LOADPATH='{load}' FF_INCLUDEPATH='{include}' {executable} -nw -v 0 {script_name}\n"
+    )
+    path = workdir / "rerun.sh"
+    path.write_text(text)
+    path.chmod(0o755)
+
+
+def run_script(
+    script_name: str,
+    workdir: Path,
+    *,
+    timeout: float = 600.0,
+    override_dirs: Sequence[Path] = (),
+    progress: Callable[[int, int, str], None] | None = None,
+    log_name: str = "freefem.log",
+) -> RunInfo:
+    """Copy ``script_name`` (and lib/) into ``workdir`` and run it there.
+
+    ``workdir`` must already hold ``params.idp`` and any mesh the script reads.
+    Raises a :class:`FreeFemError` subclass on failure or when ``timeout`` (s) is exceeded.
+    """
+    workdir = Path(workdir).resolve()
+    workdir.mkdir(parents=True, exist_ok=True)
+    executable = find_freefem()
+    source = resolve_script(script_name, override_dirs)
+    target = workdir / script_name
+    shutil.copy2(source, target)
+    _copy_library(workdir)
+    _write_rerun(workdir, script_name, executable)
+    log_path = workdir / log_name
+    env = freefem_environment(extra_include=[workdir / "lib"])
+    cmd = [executable, "-nw", "-v", "0", script_name]
+
+    start = time.monotonic()
+    with open(log_path, "w", encoding="utf-8", errors="replace") as log:
+        log.write(f"# slidepm: script {script_name} from {source}\n")
+        log.write(f"# slidepm: command {' '.join(cmd)} (in {workdir})\n")
+        log.flush()
+        proc = subprocess.Popen(
+            cmd,
+            cwd=workdir,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            errors="replace",
+            start_new_session=True,
+        )
+
+        def pump() -> None:
+            assert proc.stdout is not None
+            for line in proc.stdout:
+                log.write(line)
+                log.flush()
+                if progress is not None and line.startswith(PROGRESS_PREFIX):
+                    parts = line[len(PROGRESS_PREFIX):].split(maxsplit=2)
+                    try:
+                        progress(int(parts[0]), int(parts[1]), parts[2].strip() if len(parts) > 2 else "")
+                    except (ValueError, IndexError):
+                        pass
+
+        reader = threading.Thread(target=pump, daemon=True)
+        reader.start()
+        timed_out = False
+        try:
+            proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            timed_out = True
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+        except KeyboardInterrupt:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+            raise
+        reader.join(timeout=5)
+        elapsed = time.monotonic() - start
+        log.write(f"# slidepm: return code {proc.returncode}, wall time {elapsed:.2f} s\n")
+
+    if timed_out:
+        raise FreeFemTimeout(target, proc.returncode,
+                             f"stopped after {timeout:g} s; raise the stage's time limit "
+                             "(run.time_limit) or coarsen the mesh", log_path)
+    if proc.returncode != 0:
+        text = log_path.read_text(errors="replace")
+        cls = _ERRORS_BY_CODE.get(proc.returncode, FreeFemError)
+        raise cls(target, proc.returncode, extract_error_line(text), log_path)
+    return RunInfo(target, source, workdir, log_path, elapsed, proc.returncode)

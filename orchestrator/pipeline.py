@@ -1,0 +1,93 @@
+"""Running a case: its stages in order, each in runs/<case>/<stage>/, and summary.json.
+
+The summary is rewritten after every stage, so an interrupted or failed run keeps every stage
+that finished.
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+from . import __version__, figures
+from .case import Case
+from .freefem import FreeFemError
+from .stages import seepage
+from .stages.base import StageResult
+
+STAGE_MODULES = {"seepage": seepage}
+
+
+class StageFailed(RuntimeError):
+    def __init__(self, stage: str, reason: str, summary_path: Path):
+        self.stage = stage
+        self.reason = reason
+        self.summary_path = summary_path
+        super().__init__(f"stage {stage} failed: {reason}")
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
+             echo: Callable[[str], None] = print, make_figures: bool = True) -> dict:
+    """Run ``stages`` (default: the case's own list) and return the summary dict."""
+    stages = list(stages or case.stages)
+    unknown = [s for s in stages if s not in STAGE_MODULES]
+    if unknown:
+        raise StageFailed(unknown[0], f"stage {unknown[0]!r} is not available in this version "
+                          f"(available: {', '.join(STAGE_MODULES)})", Path("-"))
+    run_dir = Path(out_root) / case.name
+    run_dir.mkdir(parents=True, exist_ok=True)
+    summary_path = run_dir / "summary.json"
+    summary = {"case": case.name, "case_file": str(case.path), "slidepm_version": __version__,
+               "started": _now(), "stages": {}, "warnings": []}
+    if summary_path.is_file():
+        try:
+            previous = json.loads(summary_path.read_text())
+            summary["stages"] = {k: v for k, v in previous.get("stages", {}).items() if k not in stages}
+        except json.JSONDecodeError:
+            pass
+
+    def save() -> None:
+        summary["updated"] = _now()
+        summary_path.write_text(json.dumps(summary, indent=2))
+
+    for stage in stages:
+        folder = run_dir / stage
+        echo(f"[{stage}] running in {folder}")
+        t0 = time.monotonic()
+
+        def progress(done: int, total: int, text: str, _stage=stage) -> None:
+            echo(f"[{_stage}] {done}/{total} {text}")
+
+        try:
+            result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress)
+        except FreeFemError as exc:
+            summary["stages"][stage] = {"status": "failed", "error": str(exc),
+                                        "timings": {"total": time.monotonic() - t0}}
+            save()
+            raise StageFailed(stage, str(exc), summary_path) from None
+        except KeyboardInterrupt:
+            summary["stages"][stage] = {"status": "interrupted"}
+            save()
+            raise
+        if make_figures:
+            t_fig = time.monotonic()
+            pictures = figures.stage_figures(case, result)
+            result.files.update(pictures)
+            result.timings["figures"] = time.monotonic() - t_fig
+        result.timings["total"] = time.monotonic() - t0
+        entry = {"status": "done", **result.to_json()}
+        summary["stages"][stage] = entry
+        summary["warnings"] += [f"{stage}: {w}" for w in result.warnings]
+        save()
+        for w in result.warnings:
+            echo(f"[{stage}] warning: {w}")
+        echo(f"[{stage}] done in {result.timings['total']:.1f} s")
+    summary["finished"] = _now()
+    save()
+    return summary
