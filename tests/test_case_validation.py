@@ -1,0 +1,114 @@
+"""`slidepm validate`: every kind of bad case is refused with a message naming file, key and fix."""
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from orchestrator.case import CaseError, load_case
+
+GOOD = """
+[case]
+stages = ["seepage"]
+
+[slope]
+mesh_size = 2.0
+
+[[slope.layers]]
+name = "base"
+polygon = [[0, 0], [40, 0], [40, 10], [0, 10]]
+conductivity = 1e-6
+
+[[slope.layers]]
+name = "cover"
+polygon = [[0, 10], [40, 10], [40, 14], [0, 20]]
+conductivity = 1e-5
+
+[seepage]
+table_depth = 3.0
+"""
+
+# (what is wrong, replace this, with that, key path expected in the message, words expected)
+BAD = [
+    ("unknown key with suggestion", "table_depth = 3.0", "table_dept = 3.0",
+     "seepage.table_dept", "did you mean 'table_depth'"),
+    ("unknown section", "[seepage]", "[seepge]", "seepge", "did you mean 'seepage'"),
+    ("text instead of number", "mesh_size = 2.0", 'mesh_size = "two"', "slope.mesh_size",
+     "must be a number in m"),
+    ("value with a unit", "conductivity = 1e-5", 'conductivity = "1 cm/s"',
+     "slope.layers[1].conductivity", "0.01"),
+    ("out of range", "mesh_size = 2.0", "mesh_size = -1.0", "slope.mesh_size", "must be > 0"),
+    ("self-intersecting polygon", "[[0, 0], [40, 0], [40, 10], [0, 10]]",
+     "[[0, 0], [40, 10], [40, 0], [0, 10]]", "slope.layers[0].polygon", "crosses itself"),
+    ("too few points", "[[0, 0], [40, 0], [40, 10], [0, 10]]", "[[0, 0], [40, 0]]",
+     "slope.layers[0].polygon", "fewer than 3"),
+    ("overlapping layers", "[[0, 10], [40, 10], [40, 14], [0, 20]]",
+     "[[0, 8], [40, 8], [40, 14], [0, 20]]", "slope.layers[1].polygon", "overlaps"),
+    ("gap between layers", "[[0, 10], [40, 10], [40, 14], [0, 20]]",
+     "[[0, 10], [20, 11], [40, 10], [40, 14], [0, 20]]", "slope.layers", "gap"),
+    ("water table below the base", "table_depth = 3.0", "table_depth = 30.0",
+     "seepage.table_depth", "below the model base"),
+    ("water table above the surface", "table_depth = 3.0",
+     "table_depth = 3.0\ntable_left = 25.0", "seepage.table_left", "above the ground surface"),
+    ("unknown stage", 'stages = ["seepage"]', 'stages = ["seapage"]', "case.stages",
+     "did you mean 'seepage'"),
+    ("stages out of order", 'stages = ["seepage"]', 'stages = ["slope", "seepage"]',
+     "case.stages", "out of pipeline order"),
+    ("bad TOML syntax", "mesh_size = 2.0", "mesh_size = = 2.0", "", "not valid TOML"),
+    ("missing polygon", 'name = "base"\npolygon = [[0, 0], [40, 0], [40, 10], [0, 10]]',
+     'name = "base"', "slope.layers[0].polygon", "required"),
+    ("wrong type for a section", "\n[case]", "\nrun = 5\n[case]", "run", "must be a section"),
+    ("integer key given decimals", "table_depth = 3.0", "table_depth = 3.0\nmax_iterations = 2.5",
+     "seepage.max_iterations", "whole number"),
+    ("layers in separate pieces", "[[0, 10], [40, 10], [40, 14], [0, 20]]",
+     "[[0, 12], [40, 12], [40, 14], [0, 20]]", "slope.layers", "separate pieces"),
+]
+
+
+def write(tmp_path, text, name="case.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_good_case_is_valid(tmp_path):
+    case = load_case(write(tmp_path, GOOD))
+    assert case.stages == ["seepage"]
+    assert case.section("seepage")["kr_min"] == 1e-4  # defaults filled in
+
+
+@pytest.mark.parametrize("what, old, new, key, words", BAD, ids=[b[0] for b in BAD])
+def test_bad_case_is_refused_with_clear_message(tmp_path, what, old, new, key, words):
+    assert old in GOOD, what
+    path = write(tmp_path, GOOD.replace(old, new, 1))
+    with pytest.raises(CaseError) as info:
+        load_case(path)
+    messages = [str(p) for p in info.value.problems]
+    hit = [m for m in messages if key in m and words in m]
+    assert hit, f"{what}: no message with {key!r} and {words!r} in {messages}"
+    assert all(m.startswith(str(path)) for m in messages)  # each names the file
+    assert all("Fix:" in m for m in messages)  # and a fix
+
+
+def test_missing_file_names_the_fix(tmp_path):
+    with pytest.raises(CaseError) as info:
+        load_case(tmp_path / "nothing.toml")
+    assert "slidepm list" in str(info.value)
+
+
+def test_override_from_command_line_is_validated(tmp_path):
+    path = write(tmp_path, GOOD)
+    assert load_case(path, ["seepage.table_depth=2.5"]).section("seepage")["table_depth"] == 2.5
+    with pytest.raises(CaseError) as info:
+        load_case(path, ["seepage.table_depth=-1"])
+    assert "seepage.table_depth" in str(info.value)
+
+
+def test_cli_validate_prints_messages_not_traceback(tmp_path):
+    path = write(tmp_path, GOOD.replace("table_depth = 3.0", "table_dept = 3.0"))
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "validate", str(path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "seepage.table_dept" in proc.stderr and "did you mean 'table_depth'" in proc.stderr

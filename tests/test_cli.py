@@ -1,0 +1,78 @@
+"""The `slidepm` command end to end on the demo case."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import meshio
+
+from conftest import DATA
+
+
+def slidepm(*args, cwd=None):
+    return subprocess.run([sys.executable, "-m", "orchestrator.cli", *args], capture_output=True,
+                          text=True, cwd=cwd)
+
+
+def test_run_demo_writes_every_output(demo_case_dir, tmp_path):
+    out = tmp_path / "runs"
+    proc = slidepm("run", str(demo_case_dir / "case.toml"), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    stage = out / "demo" / "seepage"
+    for name in ("params.idp", "seepage.edp", "freefem.log", "result.json", "seepage.vtu",
+                 "mesh.msh", "rerun.sh", "seepage.png", "lib/seepage.idp"):
+        assert (stage / name).is_file(), name
+    summary = json.loads((out / "demo" / "summary.json").read_text())
+    entry = summary["stages"]["seepage"]
+    assert entry["status"] == "done"
+    assert entry["figures"]["converged"] is True
+    assert set(entry["timings"]) >= {"mesh", "freefem", "figures", "total"}
+    vtu = meshio.read(stage / "seepage.vtu")
+    assert {"head", "pore_pressure"} <= set(vtu.point_data)
+    # The run folder re-runs by hand with one command and gives the same result.
+    before = json.loads((stage / "result.json").read_text())
+    subprocess.run(["sh", str(stage / "rerun.sh")], check=True, capture_output=True)
+    after = json.loads((stage / "result.json").read_text())
+    assert after["discharge_in"] == before["discharge_in"]
+
+
+def test_script_override_in_case_folder_is_used_and_logged(demo_case_dir, tmp_path):
+    source = Path(__file__).resolve().parent.parent / "freefem_scripts" / "seepage.edp"
+    edited = source.read_text().replace('jsonEnd(jf, "seepage");',
+                                        'jsonNumber(jf, "edited_by_engineer", 1);\n  jsonEnd(jf, "seepage");')
+    (demo_case_dir / "seepage.edp").write_text(edited)
+    out = tmp_path / "runs"
+    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--no-figures")
+    assert proc.returncode == 0, proc.stderr
+    stage = out / "demo" / "seepage"
+    assert json.loads((stage / "result.json").read_text())["edited_by_engineer"] == 1
+    assert f"from {demo_case_dir / 'seepage.edp'}" in (stage / "freefem.log").read_text()
+
+
+def test_failing_stage_exits_non_zero_and_keeps_summary(demo_case_dir, tmp_path):
+    (demo_case_dir / "seepage.edp").write_text((DATA / "broken" / "runtime_error.edp").read_text())
+    out = tmp_path / "runs"
+    proc = slidepm("run", str(demo_case_dir), "--out", str(out))
+    assert proc.returncode == 3
+    assert "Traceback" not in proc.stderr
+    assert "runtime error" in proc.stderr and "Out of bound" in proc.stderr
+    summary = json.loads((out / "demo" / "summary.json").read_text())
+    assert summary["stages"]["seepage"]["status"] == "failed"
+
+
+def test_list_and_help():
+    proc = slidepm("list")
+    assert proc.returncode == 0 and "demo" in proc.stdout
+    for command in ("run", "validate", "list"):
+        assert slidepm(command, "--help").returncode == 0
+
+
+def test_set_override_changes_the_run(demo_case_dir, tmp_path):
+    out = tmp_path / "runs"
+    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--no-figures",
+                   "--set", "seepage.table_depth=2.0")
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((out / "demo" / "seepage" / "result.json").read_text())
+    assert result["table_left"] == 20.0  # 22 m surface - 2 m

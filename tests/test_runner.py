@@ -1,0 +1,80 @@
+"""The FreeFEM runner: params.idp, environment, error mapping, time limit, missing FreeFEM."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from orchestrator import freefem as ff
+
+from conftest import DATA
+
+BROKEN = DATA / "broken"
+
+
+def test_params_are_numbers_only():
+    text = ff.format_params({"meshSize": 0.5, "nLayers": 3, "kSat": [1e-5, 2.0], "flagOn": True,
+                             "labelsInt": [1, 2]})
+    assert "real meshSize = 0.5;" in text
+    assert "int nLayers = 3;" in text
+    assert "real[int] kSat = [1e-05, 2.0];" in text
+    assert "bool flagOn = true;" in text
+    assert "int[int] labelsInt = [1, 2];" in text
+
+
+@pytest.mark.parametrize("name, value", [
+    ("x", 1.0),                 # one-letter names are ignored by FreeFEM
+    ("bad name", 1.0),
+    ("exec(\"rm\")", 1.0),
+    ("ok2", "text"),            # no user text ever reaches a script
+    ("ok3", math.nan),
+    ("ok4", [1.0, math.inf]),
+])
+def test_params_reject_text_bad_names_and_non_finite(name, value):
+    with pytest.raises((ValueError, TypeError)):
+        ff.format_params({name: value})
+
+
+def test_happy_path_reads_params_and_writes_json(tmp_path):
+    ff.write_params(tmp_path / "params.idp", {"inputValue": 21.5, "inputArray": [1.0, 2.5],
+                                              "inputCount": 4})
+    info = ff.run_script("with_params.edp", tmp_path, timeout=60, override_dirs=[BROKEN])
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result == {"twice": 43.0, "values": [1.0, 2.5], "count": 4, "stage": "test"}
+    assert info.returncode == 0 and info.elapsed > 0
+    log = (tmp_path / "freefem.log").read_text()
+    assert f"script with_params.edp from {BROKEN / 'with_params.edp'}" in log
+    assert (tmp_path / "rerun.sh").is_file() and (tmp_path / "lib" / "json.idp").is_file()
+
+
+@pytest.mark.parametrize("script, error, code, quoted", [
+    ("compile_error.edp", ff.FreeFemCompileError, 1, "Error line number 3"),
+    ("load_error.edp", ff.FreeFemLoadError, 2, "no_such_plugin_slidepm"),
+    ("runtime_error.edp", ff.FreeFemRuntimeError, 8, "Out of bound"),
+])
+def test_errors_map_to_exceptions_quoting_freefem(tmp_path, script, error, code, quoted):
+    with pytest.raises(error) as info:
+        ff.run_script(script, tmp_path, timeout=60, override_dirs=[BROKEN])
+    assert info.value.returncode == code
+    assert quoted in str(info.value)
+    assert str(tmp_path / "freefem.log") in str(info.value)
+
+
+def test_time_limit_stops_the_run(tmp_path):
+    with pytest.raises(ff.FreeFemTimeout) as info:
+        ff.run_script("endless.edp", tmp_path, timeout=1.5, override_dirs=[BROKEN])
+    assert "time limit" in str(info.value)
+
+
+def test_missing_freefem_says_how_to_install(monkeypatch, tmp_path):
+    monkeypatch.setenv("SLIDEPM_FREEFEM", str(tmp_path / "nowhere" / "FreeFem++"))
+    with pytest.raises(ff.FreeFemNotFound) as info:
+        ff.find_freefem()
+    assert "apt-get install freefem++ libfreefem++ libfreefem++-dev" in str(info.value)
+
+
+def test_environment_fixes_debian_paths():
+    env = ff.freefem_environment()
+    assert "/usr/lib/freefem++" in env["FF_LOADPATH"].split(";")
+    assert str(ff.LIB_DIR) in env["FF_INCLUDEPATH"].split(";")
