@@ -7,7 +7,6 @@ FreeFEM's ``gmshload`` reads.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -15,7 +14,6 @@ from typing import Callable, Sequence
 import numpy as np
 import shapely
 from shapely.geometry import Point, Polygon
-from shapely.validation import explain_validity
 
 Coordinates = Sequence[Sequence[float]]
 
@@ -181,15 +179,3 @@ def read_mesh_info(path: Path) -> MeshInfo:
     used = np.unique(tris)
     return MeshInfo(Path(path), int(used.size), int(len(tris)), float(edges.min()),
                     float(edges.max()), region_areas)
-
-
-def polygon_problem(coords: Coordinates) -> str | None:
-    """Why ``coords`` is not a usable simple polygon, or None if it is."""
-    if len(coords) < 3:
-        return f"has {len(coords)} points; a polygon needs at least 3"
-    poly = Polygon(coords)
-    if not poly.is_valid:
-        return explain_validity(poly).replace("Self-intersection", "crosses itself")
-    if poly.area <= 0 or math.isclose(poly.area, 0.0):
-        return "has zero area"
-    return None
