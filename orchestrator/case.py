@@ -20,6 +20,8 @@ import shapely
 from shapely.geometry import LineString, Polygon
 from shapely.validation import explain_validity
 
+from . import geometry
+
 STAGES = ("seepage", "slope", "propagation", "structure")
 
 
@@ -424,22 +426,7 @@ def _check_polygon(value: Any, bad: Callable[[str, str], Any]) -> Any:
 # geometry and cross-key checks
 # ---------------------------------------------------------------------------------------------
 def slope_outline(data: dict) -> Polygon:
-    return shapely.union_all([Polygon(layer["polygon"]) for layer in data["slope"]["layers"]])
-
-
-def surface_elevation_at(data: dict, x: float) -> float:
-    """Highest elevation of the slope model at abscissa ``x`` [m]."""
-    outline = slope_outline(data)
-    _, miny, _, maxy = outline.bounds
-    cut = outline.intersection(LineString([(x, miny - 1), (x, maxy + 1)]))
-    return float(cut.bounds[3])
-
-
-def base_elevation_at(data: dict, x: float) -> float:
-    outline = slope_outline(data)
-    _, miny, _, maxy = outline.bounds
-    cut = outline.intersection(LineString([(x, miny - 1), (x, maxy + 1)]))
-    return float(cut.bounds[1])
+    return geometry.slope_outline([layer["polygon"] for layer in data["slope"]["layers"]])
 
 
 def table_levels(data: dict) -> tuple[float, float]:
@@ -450,9 +437,9 @@ def table_levels(data: dict) -> tuple[float, float]:
     left = seep.get("table_left")
     right = seep.get("table_right")
     if left is None:
-        left = surface_elevation_at(data, xmin) - seep["table_depth"]
+        left = geometry.surface_elevation_at(outline, xmin) - seep["table_depth"]
     if right is None:
-        right = surface_elevation_at(data, xmax) - seep["table_depth"]
+        right = geometry.surface_elevation_at(outline, xmax) - seep["table_depth"]
     return float(left), float(right)
 
 
@@ -510,8 +497,8 @@ def _check_cross_keys(data: dict, fname: str, problems: list[Problem]) -> None:
         xmin, _, xmax, _ = outline.bounds
         left, right = table_levels(data)
         for side, x, level in (("left", xmin, left), ("right", xmax, right)):
-            base = base_elevation_at(data, x)
-            top = surface_elevation_at(data, x)
+            base = geometry.base_elevation_at(outline, x)
+            top = geometry.surface_elevation_at(outline, x)
             key = f"seepage.table_{side}" if data["seepage"].get(f"table_{side}") is not None \
                 else "seepage.table_depth"
             if level <= base:

@@ -1,0 +1,115 @@
+"""Plane geometry shared by the stages: the slope outline, its ground surface, the triggered mass.
+
+Polygons and clipping are shapely's, convex hulls scipy's; nothing here is hand-rolled.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import shapely
+from scipy.spatial import ConvexHull, QhullError
+from shapely.geometry import LineString, MultiLineString, Polygon
+from shapely.ops import linemerge
+
+Coordinates = Sequence[Sequence[float]]
+
+
+def slope_outline(layers: Sequence[Coordinates]) -> Polygon:
+    """Union of the layer polygons [m]."""
+    return shapely.union_all([Polygon(p) for p in layers])
+
+
+def _vertical_cut(outline: Polygon, x: float):
+    _, miny, _, maxy = outline.bounds
+    return outline.intersection(LineString([(x, miny - 1), (x, maxy + 1)]))
+
+
+def surface_elevation_at(outline: Polygon, x: float) -> float:
+    """Highest elevation [m] of the model at abscissa ``x`` [m]."""
+    return float(_vertical_cut(outline, x).bounds[3])
+
+
+def base_elevation_at(outline: Polygon, x: float) -> float:
+    """Lowest elevation [m] of the model at abscissa ``x`` [m]."""
+    return float(_vertical_cut(outline, x).bounds[1])
+
+
+def ground_surface(outline: Polygon) -> LineString:
+    """The ground surface of a slope model: its outer boundary without the vertical sides at the
+    extreme x and without the base (edges whose outward normal points down), as one polyline from
+    left to right. Same rule as the mesh labels (meshing.slope_classifier)."""
+    ring = shapely.geometry.polygon.orient(outline, sign=1.0).exterior  # anticlockwise
+    xmin, _, xmax, _ = outline.bounds
+    tol = 1e-9 * max(xmax - xmin, 1.0)
+    coords = np.asarray(ring.coords)
+    pieces = []
+    for a, b in zip(coords[:-1], coords[1:]):
+        t = b - a
+        vertical = abs(t[0]) < tol
+        if vertical and (abs(a[0] - xmin) < tol or abs(a[0] - xmax) < tol):
+            continue
+        outward_y = -t[0]  # anticlockwise ring: outward normal = (t_y, -t_x)
+        if outward_y < 0:
+            continue
+        pieces.append(LineString([a, b]))
+    merged = linemerge(MultiLineString(pieces))
+    if merged.geom_type == "MultiLineString":
+        merged = max(merged.geoms, key=lambda g: g.length)
+    if merged.coords[0][0] > merged.coords[-1][0]:
+        merged = LineString(list(merged.coords)[::-1])
+    return merged
+
+
+@dataclass
+class TriggeredMass:
+    """The mass set in motion: nodes whose displacement jump exceeds ``threshold`` [m], their
+    convex hull clipped to the soil."""
+
+    polygon: Polygon  # m
+    area: float  # m2 per m width
+    threshold: float  # m, absolute jump threshold used
+    n_nodes: int  # nodes above the threshold
+    ground_part: LineString | MultiLineString  # part of the ground surface bounding the mass
+    failure_surface: LineString | MultiLineString  # the rest of its boundary (inside the soil)
+
+
+def triggered_mass(points: np.ndarray, jump: np.ndarray, threshold: float, outline: Polygon,
+                   ground: LineString) -> TriggeredMass | None:
+    """Convex hull of the ``points`` (n x 2, m) whose ``jump`` (n, m) exceeds ``threshold`` (m),
+    clipped to ``outline``; None when fewer than three non-collinear nodes qualify."""
+    selected = np.asarray(points)[np.asarray(jump) > threshold]
+    if len(selected) < 3:
+        return None
+    try:
+        hull = ConvexHull(selected)
+    except QhullError:
+        return None
+    polygon = Polygon(selected[hull.vertices]).intersection(outline)
+    if polygon.geom_type != "Polygon":
+        polygon = max(getattr(polygon, "geoms", [polygon]), key=lambda g: g.area)
+    if polygon.is_empty or polygon.area <= 0:
+        return None
+    boundary = polygon.exterior
+    tol = 1e-6 * max(outline.bounds[2] - outline.bounds[0], 1.0)
+    ground_part = boundary.intersection(ground.buffer(tol))
+    failure = boundary.difference(ground.buffer(tol))
+    return TriggeredMass(polygon, float(polygon.area), float(threshold), int(len(selected)),
+                         _as_lines(ground_part), _as_lines(failure))
+
+
+def _as_lines(geom):
+    if geom.geom_type in ("LineString", "MultiLineString"):
+        merged = linemerge(geom) if geom.geom_type == "MultiLineString" else geom
+        return merged
+    lines = [g for g in getattr(geom, "geoms", []) if g.geom_type == "LineString"]
+    return linemerge(MultiLineString(lines)) if lines else LineString()
+
+
+def polyline_coordinates(geom) -> list[list[list[float]]]:
+    """A line or lines as lists of [x, y] polylines (for result JSON)."""
+    if geom.is_empty:
+        return []
+    parts = geom.geoms if geom.geom_type == "MultiLineString" else [geom]
+    return [[[float(x), float(y)] for x, y in part.coords] for part in parts]
