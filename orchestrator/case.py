@@ -62,6 +62,23 @@ LAYER = Section(
                        low=500.0, high=5000.0),
         "conductivity": Key("float", "Saturated hydraulic conductivity.", unit="m/s",
                             default=1.0e-5, low=0.0, high=1.0, low_open=True),
+        "model": Key("choice", "Constitutive law of the slope stage: linear elastic, or "
+                     "elastic-perfectly plastic Mohr-Coulomb.", default="mohr_coulomb",
+                     choices=("elastic", "mohr_coulomb")),
+        "young_modulus": Key("float", "Drained Young's modulus.", unit="Pa", default=2.0e7,
+                             low=1.0e3, high=1.0e12),
+        "poisson_ratio": Key("float", "Drained Poisson's ratio.", default=0.3, low=0.0,
+                             high=0.49),
+        "density_saturated": Key("float", "Bulk density below the phreatic line; default: "
+                                 "density.", unit="kg/m3", optional=True, low=500.0, high=5000.0),
+        "cohesion": Key("float", "Effective cohesion c'.", unit="Pa", default=5.0e3, low=0.0,
+                        high=1.0e9),
+        "friction_angle": Key("float", "Effective friction angle phi'.", unit="deg",
+                              default=30.0, low=0.0, high=60.0),
+        "dilation_angle": Key("float", "Dilation angle psi (psi = phi: associated flow; "
+                              "0: no dilation).", unit="deg", default=0.0, low=0.0, high=60.0),
+        "k0": Key("float", "Earth pressure coefficient at rest for the K0 procedure; 0: "
+                  "nu / (1 - nu).", default=0.0, low=0.0, high=5.0),
     },
     table_array=True,
 )
@@ -75,6 +92,82 @@ REFINE = Section(
     table_array=True,
 )
 
+STRUCT_MATERIAL = Section(
+    "A structural material, referred to by name from members.",
+    {
+        "name": Key("str", "Material name (members refer to it)."),
+        "model": Key("choice", "Constitutive law: linear elastic; elastic-perfectly plastic von "
+                     "Mises (steel, or reinforced concrete as an equivalent continuum); "
+                     "elastic-perfectly plastic Drucker-Prager (masonry).", default="elastic",
+                     choices=("elastic", "von_mises", "drucker_prager")),
+        "young_modulus": Key("float", "Young's modulus.", unit="Pa", default=30.0e9, low=1.0e5,
+                             high=1.0e12),
+        "poisson_ratio": Key("float", "Poisson's ratio.", default=0.2, low=0.0, high=0.49),
+        "density": Key("float", "Density (self-weight).", unit="kg/m3", default=2500.0, low=0.0,
+                       high=20000.0),
+        "yield_stress": Key("float", "Uniaxial yield stress (von_mises).", unit="Pa",
+                            optional=True, low=0.0, low_open=True, high=1.0e10),
+        "cohesion": Key("float", "Cohesion (drucker_prager, matched to Mohr-Coulomb).", unit="Pa",
+                        optional=True, low=0.0, high=1.0e9),
+        "friction_angle": Key("float", "Friction angle (drucker_prager).", unit="deg",
+                              optional=True, low=0.0, high=60.0),
+        "dilation_angle": Key("float", "Dilation angle (drucker_prager); equal to the friction "
+                              "angle for associated flow.", unit="deg", optional=True, low=0.0,
+                              high=60.0),
+    },
+    table_array=True,
+)
+
+STRUCT_MEMBER = Section(
+    "A member of the building's cross-section (wall, column, slab, footing) as a polygon; "
+    "members meet along shared edges and together form one connected body.",
+    {
+        "name": Key("str", "Member name, for messages and figures.", default=""),
+        "polygon": Key("polygon", "Outline [[x, y], ...].", unit="m"),
+        "material": Key("str", "Name of one of the [[structure.materials]]."),
+        "thickness": Key("float", "Out-of-plane thickness (the building width the section "
+                         "represents; 1.0 gives forces per metre of width).", unit="m",
+                         default=1.0, low=0.0, low_open=True, high=1000.0),
+    },
+    table_array=True,
+)
+
+STRUCT_SLAB_LOAD = Section(
+    "A dead or live load on part of the outer boundary (downward, kept during the impact).",
+    {
+        "segment": Key("segment", "The boundary segment [[x0, y0], [x1, y1]] carrying the load; "
+                       "every outer boundary edge lying on it is loaded.", unit="m"),
+        "pressure": Key("float", "Downward load per unit boundary length and thickness.",
+                        unit="Pa", low=0.0, high=1.0e8),
+    },
+    table_array=True,
+)
+
+STRUCT_SECTION = Section(
+    "A cut through a member along which normal force, shear force and bending moment are "
+    "integrated from the stresses.",
+    {
+        "name": Key("str", "Name of the cut.", default=""),
+        "segment": Key("segment", "Cut line [[x0, y0], [x1, y1]] across the member.", unit="m"),
+    },
+    table_array=True,
+)
+
+STRUCT_LOAD = Section(
+    "The impact load: a pressure distribution along the impacted wall and the peak force it is "
+    "scaled to. Given here when the structure stage runs alone; the propagation stage provides "
+    "it in a coupled run.",
+    {
+        "peak_force": Key("float", "Peak impact force of the mud flow, per unit building width "
+                          "(the demand); 0: not given.", unit="N/m", default=0.0, low=0.0),
+        "pressure_height": Key("list_float", "Heights above the base of the impacted wall of the "
+                               "pressure table (strictly increasing).", unit="m", optional=True,
+                               low=0.0),
+        "pressure": Key("list_float", "Impact pressure at those heights (linear in between, zero "
+                        "outside).", unit="Pa", optional=True, low=0.0),
+    },
+)
+
 SCHEMA: dict[str, Section] = {
     "case": Section(
         "What the case is and which stages it computes.",
@@ -83,6 +176,10 @@ SCHEMA: dict[str, Section] = {
             "description": Key("str", "Where the case's numbers come from.", default=""),
             "stages": Key("list_str", "Stages to compute, in pipeline order.", default=["seepage"],
                           choices=STAGES),
+            "extends": Key("str", "Path (relative to this file) of a case this one starts from: "
+                           "its sections are taken, then this file's keys replace theirs (a list "
+                           "of tables such as [[structure.materials]] is replaced whole).",
+                           optional=True),
         },
     ),
     "slope": Section(
@@ -91,6 +188,52 @@ SCHEMA: dict[str, Section] = {
         {
             "mesh_size": Key("float", "Global element size.", unit="m", default=2.0, low=0.0,
                              low_open=True),
+            "analysis": Key("choice", "water_rise: raise the water table from seepage.table_depth "
+                            "until the slope fails (the paper's method); strength_reduction: "
+                            "divide c and tan(phi) by a factor until it fails (factor of "
+                            "safety).", default="water_rise",
+                            choices=("water_rise", "strength_reduction")),
+            "initial_stress": Key("choice", "Initial stresses: gravity switched on "
+                                  "elasto-plastically, or the K0 procedure (level ground only).",
+                                  default="gravity", choices=("gravity", "k0")),
+            "gravity_steps": Key("int", "Load steps of the gravity switch-on.", default=1, low=1,
+                                 high=1000),
+            "water_rise_step": Key("float", "Rise of the water table per step.", unit="m",
+                                   default=1.0, low=0.0, low_open=True),
+            "water_rise_tolerance": Key("float", "Bisection tolerance on the critical water depth.",
+                                        unit="m", default=0.1, low=0.0, low_open=True),
+            "srf_start": Key("float", "First strength reduction factor.", default=1.0, low=0.1,
+                             high=100.0),
+            "srf_step": Key("float", "Increase of the factor per step.", default=0.1, low=0.0,
+                            low_open=True, high=10.0),
+            "srf_max": Key("float", "Largest factor tried.", default=5.0, low=0.1, high=1000.0),
+            "srf_tolerance": Key("float", "Bisection tolerance on the factor of safety.",
+                                 default=0.005, low=0.0, low_open=True, high=1.0),
+            "tolerance": Key("float", "Convergence: residual force relative to the external "
+                             "force.", default=1.0e-6, low=1e-14, high=1e-1, low_open=True),
+            "displacement_tolerance": Key("float", "Also require the last correction below this "
+                                          "fraction of the step's displacement (0: not used).",
+                                          default=0.0, low=0.0, high=1.0),
+            "max_iterations": Key("int", "Newton iterations per step before it is declared "
+                                  "diverged.", default=40, low=2, high=10000),
+            "diverge_displacement": Key("float", "A step whose displacement increment exceeds "
+                                        "this is declared diverged at once; 0: the model "
+                                        "height.", unit="m", default=0.0, low=0.0),
+            "line_search": Key("int", "Step halvings of the Newton line search.", default=4,
+                               low=0, high=30),
+            "max_steps": Key("int", "Cap on the number of deformation analyses.", default=200,
+                             low=1, high=100000),
+            "jump_threshold": Key("float", "Nodes whose displacement jump between the last "
+                                  "converged and the first diverged step exceeds this belong to "
+                                  "the triggered mass (relative to the largest jump, or in m).",
+                                  default=0.1, low=0.0, low_open=True),
+            "jump_threshold_mode": Key("choice", "Whether jump_threshold is relative to the "
+                                       "largest jump or absolute (m).", default="relative",
+                                       choices=("relative", "absolute")),
+            "sensitivity_thresholds": Key("list_float", "Relative thresholds at which the "
+                                          "triggered area is also reported.",
+                                          default=[0.05, 0.1, 0.2, 0.3, 0.5], low=0.0,
+                                          low_open=True, high=1.0),
         },
         subsections={"layers": LAYER, "refine": REFINE},
     ),
@@ -121,6 +264,63 @@ SCHEMA: dict[str, Section] = {
             "gravity": Key("float", "Gravitational acceleration.", unit="m/s2", default=9.81,
                            low=0.0, high=30.0, low_open=True),
         },
+    ),
+    "structure": Section(
+        "The building (third model of the paper): members, materials, supports, the impact "
+        "load and the load stepping. The impacted wall is found automatically: the outer faces "
+        "that look uphill (against flow_direction) and are not hidden by another part.",
+        {
+            "plane_mode": Key("choice", "2D idealisation: plane stress (walls and frames of finite "
+                              "width) or plane strain (long walls).", default="plane_stress",
+                              choices=("plane_stress", "plane_strain")),
+            "mesh_size": Key("float", "Element size (P2 triangles).", unit="m", default=0.1,
+                             low=0.0, low_open=True),
+            "flow_direction": Key("choice", "Direction the mud flows in; the impacted wall faces "
+                                  "the other way.", default="+x", choices=("+x", "-x")),
+            "support": Key("choice", "Support of the base: fixed, or resting on elastic springs.",
+                           default="fixed", choices=("fixed", "springs")),
+            "support_level": Key("float", "Elevation of the supported base (outer edges at this "
+                                 "level facing down); default: the lowest point of the members.",
+                                 unit="m", optional=True),
+            "spring_normal_stiffness": Key("float", "Subgrade modulus normal to the base "
+                                           "(springs).", unit="Pa/m", default=1.0e8, low=0.0,
+                                           low_open=True),
+            "spring_shear_stiffness": Key("float", "Subgrade modulus along the base (springs).",
+                                          unit="Pa/m", default=1.0e8, low=0.0, low_open=True),
+            "roof_point": Key("point", "Point whose horizontal displacement is the roof "
+                              "displacement; default: the top of the impacted wall.", unit="m",
+                              optional=True),
+            "gravity": Key("float", "Gravitational acceleration for self-weight (0: none).",
+                           unit="m/s2", default=9.81, low=0.0, high=30.0),
+            "dead_load_steps": Key("int", "Load increments of the dead loads.", default=2, low=1,
+                                   high=1000),
+            "load_steps": Key("int", "Displacement increments from first yield to the "
+                              "displacement cap.", default=40, low=2, high=100000),
+            "displacement_cap": Key("float", "Largest roof displacement traced; 0: 30 times the "
+                                    "first-yield displacement.", unit="m", default=0.0, low=0.0),
+            "stop_at_capacity": Key("bool", "Stop once the plateau (capacity) is reached.",
+                                    default=True),
+            "capacity_tolerance": Key("float", "Collapse criterion: the curve's tangent stiffness "
+                                      "below this fraction of the initial stiffness on two "
+                                      "consecutive steps.", default=0.02, low=0.0, high=0.5,
+                                      low_open=True),
+            "yield_secant_drop": Key("float", "Structural yield (the elastic / plastic damage "
+                                     "border): where the curve's secant stiffness has fallen by "
+                                     "this fraction of the initial stiffness.", default=0.05,
+                                     low=0.0, low_open=True, high=0.5),
+            "newton_tolerance": Key("float", "Relative residual tolerance of each step.",
+                                    default=1.0e-8, low=1e-14, high=1e-2),
+            "newton_max_iterations": Key("int", "Newton iterations per step.", default=30, low=2,
+                                         high=1000),
+            "max_cutbacks": Key("int", "Step halvings allowed when a step fails.", default=6,
+                                low=0, high=30),
+            "drucker_prager_match": Key("choice", "How Drucker-Prager is matched to "
+                                        "Mohr-Coulomb.", default="plane_strain",
+                                        choices=("plane_strain", "outer", "inner", "uniaxial")),
+        },
+        subsections={"materials": STRUCT_MATERIAL, "members": STRUCT_MEMBER,
+                     "slab_loads": STRUCT_SLAB_LOAD, "sections": STRUCT_SECTION,
+                     "load": STRUCT_LOAD},
     ),
     "run": Section(
         "How the stages are run.",
@@ -223,14 +423,7 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
         raise CaseError([Problem(fname, "", _MISSING, "no such case file",
                                  "give the path of a case .toml file, or a shipped case name "
                                  "from `slidepm list`")])
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise CaseError([Problem(fname, "", _MISSING, f"is not valid TOML: {exc}",
-                                 "correct the TOML syntax at the line given")]) from None
-    except UnicodeDecodeError:
-        raise CaseError([Problem(fname, "", _MISSING, "is not UTF-8 text",
-                                 "save the case file as UTF-8 text")]) from None
+    raw = _read_with_base(path, [])
     for text in overrides:
         keys, value = parse_override(text)
         target = raw
@@ -245,9 +438,58 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
     if not problems:
         _check_geometry(data, fname, problems)
         _check_cross_keys(data, fname, problems)
+    if not problems and "structure" in data["case"]["stages"]:
+        _check_structure(data, fname, problems)
     if problems:
         raise CaseError(problems)
     return Case(path, _safe_name(path.stem if path.stem != "case" else path.parent.name), data)
+
+
+def _read_toml(path: Path) -> dict:
+    fname = str(path)
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise CaseError([Problem(fname, "", _MISSING, f"is not valid TOML: {exc}",
+                                 "correct the TOML syntax at the line given")]) from None
+    except UnicodeDecodeError:
+        raise CaseError([Problem(fname, "", _MISSING, "is not UTF-8 text",
+                                 "save the case file as UTF-8 text")]) from None
+
+
+def _merge(base: dict, top: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in top.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def _read_with_base(path: Path, chain: list[Path]) -> dict:
+    """The case's TOML, on top of the case it extends (case.extends), recursively."""
+    raw = _read_toml(path)
+    extends = raw.get("case", {}).get("extends") if isinstance(raw.get("case"), dict) else None
+    if extends is None:
+        return raw
+    if not isinstance(extends, str):
+        raise CaseError([Problem(str(path), "case.extends", extends, "must be a path in quotes",
+                                 'write e.g. extends = "../base/case.toml"')])
+    base_path = (path.parent / extends).resolve()
+    if base_path.is_dir():
+        base_path = base_path / "case.toml"
+    if not base_path.is_file():
+        raise CaseError([Problem(str(path), "case.extends", extends, "names no case file",
+                                 "give the path of the base case relative to this file")])
+    if base_path in chain or base_path == path.resolve():
+        raise CaseError([Problem(str(path), "case.extends", extends, "extends itself in a loop",
+                                 "break the chain of extends")])
+    base = _read_with_base(base_path, chain + [path.resolve()])
+    raw["case"] = {k: v for k, v in raw["case"].items() if k != "extends"}
+    merged = _merge(base, raw)
+    merged["case"].pop("extends", None)
+    return merged
 
 
 def _safe_name(text: str) -> str:
@@ -369,6 +611,33 @@ def _check_value(value: Any, spec: Key, fname: str, path: str, problems: list[Pr
         return list(value)
     if kind == "polygon":
         return _check_polygon(value, bad)
+    if kind == "list_float":
+        if (not isinstance(value, list) or not value
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            return bad(f"must be a non-empty list of numbers in {spec.unit}", "write e.g. [0.0, 1.0, 2.0]")
+        numbers = [float(v) for v in value]
+        if not all(math.isfinite(v) for v in numbers):
+            return bad("must hold finite numbers", "remove nan/inf")
+        before = len(problems)
+        for v in numbers:
+            _check_range(v, spec, bad)
+            if len(problems) > before:
+                return copy.deepcopy(spec.default)
+        return numbers
+    if kind == "point":
+        if (not isinstance(value, list) or len(value) != 2
+                or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            return bad("must be a point [x, y] in m", "write e.g. [3.0, 6.5]")
+        return [float(value[0]), float(value[1])]
+    if kind == "segment":
+        if (not isinstance(value, list) or len(value) != 2 or not all(
+                isinstance(p, list) and len(p) == 2
+                and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p) for p in value)):
+            return bad("must be a segment [[x0, y0], [x1, y1]] in m", "write e.g. [[0, 3], [6, 3]]")
+        a, b = [(float(x), float(y)) for x, y in value]
+        if a == b:
+            return bad("has zero length", "give two different end points")
+        return [list(a), list(b)]
     if kind == "box":
         if (not isinstance(value, list) or len(value) != 4
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
@@ -512,3 +781,118 @@ def _check_cross_keys(data: dict, fname: str, problems: list[Problem]) -> None:
                 problems.append(Problem(
                     fname, key, level, f"puts the water table above the ground surface ({top:g} m) "
                     f"at the {side} side", f"give a level at or below {top:g} m"))
+
+
+def structure_support_level(data: dict) -> float:
+    st = data["structure"]
+    if st.get("support_level") is not None:
+        return float(st["support_level"])
+    return float(geometry.building_body([m["polygon"] for m in st["members"]]).bounds[1])
+
+
+def _check_structure(data: dict, fname: str, problems: list[Problem]) -> None:
+    """The building: materials referred to exist and are complete, members form one connected
+    body without overlaps, it is supported, it has an impacted wall, and a load is given."""
+    st = data["structure"]
+    members = st["members"]
+    if not members:
+        problems.append(Problem(fname, "structure.members", _MISSING, "the building has no members",
+                                "add [[structure.members]] blocks with a polygon and a material"))
+        return
+    materials = {}
+    for i, mat in enumerate(st["materials"]):
+        where = f"structure.materials[{i}]"
+        if mat["name"] in materials:
+            problems.append(Problem(fname, f"{where}.name", mat["name"], "is used twice",
+                                    "give each material its own name"))
+        materials[mat["name"]] = mat
+        needs = {"von_mises": ["yield_stress"],
+                 "drucker_prager": ["cohesion", "friction_angle"]}.get(mat["model"], [])
+        for key in needs:
+            if mat.get(key) is None:
+                problems.append(Problem(fname, f"{where}.{key}", _MISSING,
+                                        f"is required for model {mat['model']!r}",
+                                        f"add {key} = ... ({STRUCT_MATERIAL.keys[key].unit})"))
+    for i, member in enumerate(members):
+        if member["material"] not in materials:
+            close = difflib.get_close_matches(member["material"], list(materials), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            problems.append(Problem(fname, f"structure.members[{i}].material", member["material"],
+                                    "names no [[structure.materials]] entry",
+                                    hint + "known materials: " + (", ".join(materials) or "none")))
+    polys = [Polygon(m["polygon"]) for m in members]
+    for i in range(len(polys)):
+        for j in range(i + 1, len(polys)):
+            overlap = polys[i].intersection(polys[j]).area
+            if overlap > 1e-9 * min(polys[i].area, polys[j].area):
+                problems.append(Problem(fname, f"structure.members[{j}].polygon", _MISSING,
+                                        f"overlaps structure.members[{i}] over {overlap:.3g} m2",
+                                        "let members meet along shared edges instead"))
+    if problems:
+        return
+    for i, poly in enumerate(polys):
+        if len(polys) > 1:
+            others = shapely.union_all([p for k, p in enumerate(polys) if k != i])
+            shared = poly.boundary.intersection(others.boundary).length
+            if shared <= 1e-9 * poly.length:
+                problems.append(Problem(
+                    fname, f"structure.members[{i}].polygon", _MISSING,
+                    f"member {members[i]['name'] or i!r} floats free: it shares no edge with any "
+                    "other member", "extend it to meet a neighbouring member along an edge"))
+    if problems:
+        return
+    body = geometry.building_body([m["polygon"] for m in members])
+    if body.geom_type != "Polygon":
+        problems.append(Problem(fname, "structure.members", _MISSING,
+                                "the members form more than one body",
+                                "connect every member to the rest along shared edges"))
+        return
+    level = structure_support_level(data)
+    flow_sign = 1.0 if st["flow_direction"] == "+x" else -1.0
+    classify = geometry.structure_classifier(body, flow_sign, level,
+                                             [s["segment"] for s in st["slab_loads"]])
+    labels = [classify(*geometry.outward_normal(body, piece))
+              for piece in geometry.boundary_pieces([m["polygon"] for m in members])]
+    if geometry.LABEL_SUPPORT not in labels:
+        key = "structure.support_level" if st.get("support_level") is not None else "structure.members"
+        problems.append(Problem(fname, key, st.get("support_level", _MISSING),
+                                f"no outer edge of the building faces down at the support level "
+                                f"{level:g} m: the building has no support",
+                                "give a footing whose bottom edge lies at support_level"))
+    if geometry.LABEL_IMPACT not in labels:
+        problems.append(Problem(fname, "structure.flow_direction", st["flow_direction"],
+                                "no outer face of the building faces the oncoming flow",
+                                "check flow_direction and the member polygons"))
+    for k, slab in enumerate(st["slab_loads"]):
+        if geometry.LABEL_SLAB0 + k not in labels:
+            problems.append(Problem(fname, f"structure.slab_loads[{k}].segment", slab["segment"],
+                                    "touches no outer edge of the building",
+                                    "put the segment on the top face of a slab"))
+    load = st["load"]
+    heights, pressures = load.get("pressure_height"), load.get("pressure")
+    standalone = "propagation" not in data["case"]["stages"]
+    if (heights is None) != (pressures is None):
+        problems.append(Problem(fname, "structure.load", _MISSING,
+                                "pressure_height and pressure must be given together",
+                                "give both lists, of equal length"))
+    elif heights is not None:
+        if len(heights) != len(pressures):
+            problems.append(Problem(fname, "structure.load.pressure", pressures,
+                                    f"has {len(pressures)} values for {len(heights)} heights",
+                                    "give one pressure per height"))
+        elif any(b <= a for a, b in zip(heights, heights[1:])):
+            problems.append(Problem(fname, "structure.load.pressure_height", heights,
+                                    "must increase strictly", "sort the table by height"))
+        elif max(pressures) <= 0:
+            problems.append(Problem(fname, "structure.load.pressure", pressures,
+                                    "is zero everywhere", "give the impact pressure distribution"))
+    elif standalone:
+        problems.append(Problem(fname, "structure.load", _MISSING,
+                                "the structure stage runs without the propagation stage but no "
+                                "impact pressure is given",
+                                "give structure.load.pressure_height and structure.load.pressure "
+                                "(or add the propagation stage)"))
+    if st.get("roof_point") is not None:
+        if body.distance(shapely.Point(st["roof_point"])) > 1e-6 * max(body.bounds[2] - body.bounds[0], 1):
+            problems.append(Problem(fname, "structure.roof_point", st["roof_point"],
+                                    "is not on the building", "give a point on the roof"))

@@ -58,12 +58,153 @@ def plot_seepage(case: Case, result: StageResult) -> Path:
     return path
 
 
-PLOTTERS = {"seepage": {"head_map": plot_seepage}}
+def _cell_triangulation(vtu: Path):
+    mesh = meshio.read(vtu)
+    blocks = [i for i, c in enumerate(mesh.cells) if c.type == "triangle"]
+    tris = np.vstack([mesh.cells[i].data for i in blocks])
+    cells = {k: np.concatenate([np.asarray(v[i]).reshape(len(mesh.cells[i].data), -1) for i in blocks])
+             for k, v in mesh.cell_data.items()}
+    points = {k: np.asarray(v) for k, v in mesh.point_data.items()}
+    return mesh.points[:, :2], tris, cells, points
+
+
+def plot_slope_mechanism(case: Case, result: StageResult) -> Path | None:
+    """Like the paper's Figure 2: displacement jump between the last converged and the first
+    diverged step, the triggered mass in red, the phreatic line: ``mechanism.png``."""
+    vtu = result.folder / "slope_diverged.vtu"
+    if not vtu.is_file():
+        return None
+    pts, tris, _, data = _cell_triangulation(vtu)
+    tri = mtri.Triangulation(pts[:, 0], pts[:, 1], tris)
+    jump = np.asarray(data["displacement_jump_magnitude"]).ravel()
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    shading = ax.tripcolor(tri, jump, shading="gouraud", cmap="viridis")
+    fig.colorbar(shading, ax=ax, label="displacement jump |u_div - u_conv| [m]")
+    _layer_outlines(ax, case)
+    pore = np.asarray(data["pore_pressure"]).ravel()
+    if np.any(pore > 0) and np.any(pore < 0):
+        ax.tricontour(tri, pore, levels=[0.0], colors="#1f77ff", linewidths=1.5)
+        ax.plot([], [], color="#1f77ff", label="phreatic line")
+    polygon = result.figures.get("triggered_polygon") or []
+    if polygon:
+        poly = np.array(polygon)
+        ax.plot(poly[:, 0], poly[:, 1], color="red", lw=2,
+                label=f"triggered mass {result.figures['triggered_area']:.3g} m$^2$/m")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    fig_data = result.figures
+    if fig_data.get("analysis_mode") == "strength_reduction":
+        title = f"factor of safety {fig_data.get('factor_of_safety_converged', float('nan')):.3f}" \
+                f" - {fig_data.get('factor_of_safety_diverged', float('nan')):.3f}"
+    else:
+        title = (f"critical water depth {fig_data.get('critical_water_depth_diverged', float('nan')):.2f}"
+                 f" - {fig_data.get('critical_water_depth_converged', float('nan')):.2f} m")
+    ax.set_title(f"{case.name}: failure mechanism, {title}")
+    ax.legend(loc="lower left", fontsize=8)
+    path = result.folder / "mechanism.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_capacity_curve(case: Case, result: StageResult) -> Path:
+    """Like the paper's Figure 13: impact force against roof displacement, with the demand."""
+    fig_data = result.figures
+    width = fig_data.get("loaded_width") or 1.0
+    force = np.asarray(fig_data["force"], float) / width / 1e3
+    disp = np.asarray(fig_data["displacement"], float) * 1e3
+    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    colour = {0: "green", 1: "gold", 2: "red"}.get(fig_data.get("damage_class"), "k")
+    ax.plot(disp, force, "-o", ms=2.5, color=colour, label="impact force - roof displacement")
+    if fig_data.get("peak_force"):
+        ax.axhline(fig_data["peak_force"] / width / 1e3, color="k", ls="--",
+                   label=f"peak impact force {fig_data['peak_force'] / width / 1e3:.3g} kN/m")
+    if fig_data.get("first_yield_force") is not None:
+        ax.axhline(fig_data["first_yield_force"] / width / 1e3, color="grey", ls=":",
+                   label="first yield")
+    ax.set_xlabel("roof displacement [mm]")
+    ax.set_ylabel("impact force [kN per m of width]")
+    ax.set_title(f"{case.name}: {fig_data.get('damage_state', '')}")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    path = result.folder / "capacity_curve.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_plastic_zones(case: Case, result: StageResult) -> Path | None:
+    """Like the paper's Figure 11: deformed shape (magnified) and plastic zones at the peak."""
+    vtu = result.folder / "structure_peak.vtu"
+    if not vtu.is_file():
+        return None
+    pts, tris, cells, data = _cell_triangulation(vtu)
+    disp = np.asarray(data["displacement"])[:, :2]
+    span = max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]))
+    scale = 0.05 * span / max(np.abs(disp).max(), 1e-30)
+    moved = pts + scale * disp
+    tri = mtri.Triangulation(moved[:, 0], moved[:, 1], tris)
+    fig, ax = plt.subplots(figsize=(6.5, 5))
+    ax.triplot(mtri.Triangulation(pts[:, 0], pts[:, 1], tris), color="0.85", lw=0.3)
+    strain = cells["eq_plastic_strain"].ravel()
+    shading = ax.tripcolor(tri, facecolors=strain, cmap="magma_r", edgecolors="none")
+    fig.colorbar(shading, ax=ax, label="equivalent plastic strain [-]")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{case.name}: plastic zones at the peak, deformation x {scale:.3g}")
+    path = result.folder / "plastic_zones.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_section_forces(case: Case, result: StageResult) -> Path | None:
+    """Like the paper's Figure 12: bending moment (and N, V) at each section cut, along the
+    load history."""
+    fig_data = result.figures
+    n = int(fig_data.get("n_cuts") or 0)
+    if n == 0:
+        return None
+    width = fig_data.get("loaded_width") or 1.0
+    force = np.asarray(fig_data["force"], float) / width / 1e3
+    fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), sharey=True)
+    names = [s["name"] or f"cut {i}" for i, s in enumerate(case.section("structure")["sections"])]
+    for c in range(n):
+        for ax, key, unit in zip(axes, ("M", "N", "V"), ("kNm", "kN", "kN")):
+            values = np.asarray(fig_data.get(f"cut{c}_{key}", []), float) / 1e3
+            if len(values) == len(force):
+                ax.plot(values, force, label=names[c] if c < len(names) else f"cut {c}")
+            ax.set_xlabel(f"{key} [{unit}]")
+    axes[0].set_ylabel("impact force [kN per m of width]")
+    axes[0].legend(fontsize=7)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    fig.suptitle(f"{case.name}: section forces along the load history")
+    path = result.folder / "section_forces.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+PLOTTERS = {
+    "seepage": {"head_map": plot_seepage},
+    "slope": {"mechanism": plot_slope_mechanism},
+    "structure": {"capacity_curve": plot_capacity_curve, "plastic_zones": plot_plastic_zones,
+                  "section_forces": plot_section_forces},
+}
 
 
 def stage_figures(case: Case, result: StageResult) -> dict[str, str]:
     """Draw every figure of a stage; returns role -> file name."""
     out = {}
     for role, plotter in PLOTTERS.get(result.stage, {}).items():
-        out[role] = plotter(case, result).name
+        path = plotter(case, result)
+        if path is not None:
+            out[role] = path.name
     return out

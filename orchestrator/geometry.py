@@ -113,3 +113,77 @@ def polyline_coordinates(geom) -> list[list[list[float]]]:
         return []
     parts = geom.geoms if geom.geom_type == "MultiLineString" else [geom]
     return [[[float(x), float(y)] for x, y in part.coords] for part in parts]
+
+
+# ---------------------------------------------------------------------------------------------
+# the building section
+# ---------------------------------------------------------------------------------------------
+#: Boundary labels of structure meshes (freefem_scripts/structure.edp reads them from params).
+LABEL_FREE, LABEL_SUPPORT, LABEL_IMPACT, LABEL_SLAB0 = 1, 2, 3, 10
+
+
+def building_body(members: Sequence[Coordinates]) -> Polygon | shapely.MultiPolygon:
+    return shapely.union_all([Polygon(m) for m in members])
+
+
+def boundary_pieces(members: Sequence[Coordinates]) -> list[LineString]:
+    """The outer boundary of the building (exterior and room outlines) split at every member
+    vertex: the straight pieces gmsh will make after fragmenting the members."""
+    body = building_body(members)
+    vertices = shapely.MultiPoint([pt for m in members for pt in m])
+    rings = [body.exterior, *body.interiors] if body.geom_type == "Polygon" else \
+        [r for g in body.geoms for r in (g.exterior, *g.interiors)]
+    pieces = []
+    for ring in rings:
+        coords = list(ring.coords)
+        for a, b in zip(coords[:-1], coords[1:]):
+            seg = LineString([a, b])
+            cuts = sorted({seg.project(shapely.Point(p)) for p in vertices.geoms
+                           if seg.distance(shapely.Point(p)) < 1e-9 * max(seg.length, 1.0)}
+                          | {0.0, seg.length})
+            for s0, s1 in zip(cuts[:-1], cuts[1:]):
+                if s1 - s0 > 1e-12:
+                    pieces.append(LineString([seg.interpolate(s0), seg.interpolate(s1)]))
+    return pieces
+
+
+def structure_classifier(body, flow_sign: float, support_level: float,
+                         slab_segments: Sequence[Coordinates]):
+    """Label an outer boundary piece from its midpoint, unit tangent and outward normal:
+    support (faces down at the support level), impacted wall (faces uphill, against the flow,
+    and nothing of the building stands in front of it), slab load k (lies on slab segment k),
+    free otherwise."""
+    minx, miny, maxx, maxy = body.bounds
+    size = max(maxx - minx, maxy - miny)
+    tol = 1e-6 * size
+    far = size + 10.0
+    slabs = [LineString(s) for s in slab_segments]
+
+    def classify(mid, tangent, normal) -> int:
+        mid = np.asarray(mid, float)
+        if normal[1] < -0.9 and abs(mid[1] - support_level) < tol:
+            return LABEL_SUPPORT
+        for k, slab in enumerate(slabs):
+            (ax, ay), (bx, by) = slab.coords[0], slab.coords[-1]
+            parallel = abs(tangent[0] * (by - ay) - tangent[1] * (bx - ax)) < 1e-6 * slab.length
+            if parallel and slab.distance(shapely.Point(mid)) < tol:
+                return LABEL_SLAB0 + k
+        if normal[0] * flow_sign < -0.9:
+            start = mid + 1e-6 * size * np.asarray(normal)
+            ray = LineString([start, start - flow_sign * np.array([far, 0.0])])
+            if not ray.intersects(body):
+                return LABEL_IMPACT
+        return LABEL_FREE
+
+    return classify
+
+
+def outward_normal(body, piece: LineString) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Midpoint, unit tangent and outward unit normal of a boundary piece of ``body``."""
+    a, b = np.asarray(piece.coords[0]), np.asarray(piece.coords[-1])
+    mid, tangent = 0.5 * (a + b), (b - a) / np.linalg.norm(b - a)
+    normal = np.array([tangent[1], -tangent[0]])
+    eps = 1e-5 * max(body.bounds[2] - body.bounds[0], body.bounds[3] - body.bounds[1])
+    if body.contains(shapely.Point(*(mid + eps * normal))):
+        normal = -normal
+    return mid, tangent, normal

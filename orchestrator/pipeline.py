@@ -14,10 +14,10 @@ from typing import Callable, Sequence
 from . import __version__, figures
 from .case import Case
 from .freefem import FreeFemError
-from .stages import seepage
+from .stages import seepage, slope, structure
 from .stages.base import StageResult
 
-STAGE_MODULES = {"seepage": seepage}
+STAGE_MODULES = {"seepage": seepage, "slope": slope, "structure": structure}
 
 
 class StageFailed(RuntimeError):

@@ -1,0 +1,144 @@
+"""Stage "slope": Mohr-Coulomb slope under a rising water table (or strength reduction), and
+the triggered mass.
+
+Runs ``slope.edp`` on the slope mesh, then builds the triggered mass from its
+``displacement_jump.csv``: the convex hull of the nodes whose jump between the last converged
+and the first diverged step exceeds the threshold, clipped to the soil. Result figures (units):
+analysis_mode, failed, critical_water_depth [m] (bracket *_converged / *_diverged) or
+factor_of_safety [-] (bracket), triggered_area [m2 per m], triggered_polygon [[x, y], ...] [m],
+ground_surface_part / failure_surface [polylines, m], jump_threshold_used [m],
+area_sensitivity {relative threshold: area [m2 per m]}, per-step arrays from result.json.
+"""
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .. import freefem, geometry
+from ..case import Case, slope_outline
+from ..slope_model import mesh_slope, seepage_params
+from .base import StageResult, read_result_json
+
+NAME = "slope"
+SCRIPT = "slope.edp"
+MODES = {"water_rise": 0, "strength_reduction": 1}
+INITIAL = {"gravity": 0, "k0": 1}
+
+
+def slope_params(case: Case) -> dict:
+    """The parameters slope.edp reads (see its header), seepage's included."""
+    slope = case.section("slope")
+    layers = slope["layers"]
+    outline = slope_outline(case.data)
+    height = outline.bounds[3] - outline.bounds[1]
+    params = seepage_params(case)
+    params.update({
+        "soilModel": [0 if layer["model"] == "elastic" else 1 for layer in layers],
+        "soilYoung": [float(layer["young_modulus"]) for layer in layers],
+        "soilPoisson": [float(layer["poisson_ratio"]) for layer in layers],
+        "soilDensity": [float(layer["density"]) for layer in layers],
+        "soilDensitySat": [float(layer.get("density_saturated") or layer["density"])
+                           for layer in layers],
+        "soilCohesion": [float(layer["cohesion"]) for layer in layers],
+        "soilFriction": [float(layer["friction_angle"]) for layer in layers],
+        "soilDilation": [float(layer["dilation_angle"]) for layer in layers],
+        "soilK0": [float(layer["k0"]) for layer in layers],
+        "slopeMode": MODES[slope["analysis"]],
+        "slopeInitialStress": INITIAL[slope["initial_stress"]],
+        "slopeGravitySteps": int(slope["gravity_steps"]),
+        "slopeGravityAngle": 0.0,
+        "slopePeriodic": False,
+        "slopePoreMode": 0,
+        "slopePoreFactor": 1.0,
+        "slopeWaterDepthStart": float(case.section("seepage")["table_depth"]),
+        "slopeWaterDepthStep": float(slope["water_rise_step"]),
+        "slopeWaterDepthTol": float(slope["water_rise_tolerance"]),
+        "slopeSrfStart": float(slope["srf_start"]),
+        "slopeSrfStep": float(slope["srf_step"]),
+        "slopeSrfMax": float(slope["srf_max"]),
+        "slopeSrfTol": float(slope["srf_tolerance"]),
+        "slopeTolForce": float(slope["tolerance"]),
+        "slopeTolDisp": float(slope["displacement_tolerance"]),
+        "slopeMaxIter": int(slope["max_iterations"]),
+        "slopeDivergeDisp": float(slope["diverge_displacement"] or height),
+        "slopeLineSearch": int(slope["line_search"]),
+        "slopeElasticFallback": True,
+        "slopeYieldTol": 1.0e-10,
+        "slopeMaxSteps": int(slope["max_steps"]),
+        "slopeFootingDisp": 0.0,
+        "slopeFootingSteps": 1,
+        "slopeFootingRough": False,
+        "slopeWriteQuadrature": False,
+    })
+    return params
+
+
+def read_jump(folder: Path) -> tuple[np.ndarray, np.ndarray]:
+    """Node coordinates (n x 2, m) and displacement-jump magnitudes (n, m)."""
+    data = np.loadtxt(folder / "displacement_jump.csv", delimiter=",", skiprows=1, ndmin=2)
+    return data[:, :2], data[:, 4]
+
+
+def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
+    """The triggered mass at the case's threshold, and its area at the sensitivity thresholds."""
+    slope = case.section("slope")
+    outline = slope_outline(case.data)
+    ground = geometry.ground_surface(outline)
+    jmax = float(jump.max()) if len(jump) else 0.0
+    threshold = slope["jump_threshold"] * (jmax if slope["jump_threshold_mode"] == "relative" else 1.0)
+    mass = geometry.triggered_mass(points, jump, threshold, outline, ground)
+    sensitivity = {}
+    for rel in slope["sensitivity_thresholds"]:
+        m = geometry.triggered_mass(points, jump, rel * jmax, outline, ground)
+        sensitivity[f"{rel:g}"] = m.area if m else 0.0
+    out = {"jump_threshold_used": threshold, "area_sensitivity": sensitivity}
+    if mass is None:
+        out.update(triggered_area=0.0, triggered_polygon=[], ground_surface_part=[],
+                   failure_surface=[], triggered_nodes=0)
+    else:
+        out.update(triggered_area=mass.area,
+                   triggered_polygon=[[float(x), float(y)] for x, y in mass.polygon.exterior.coords],
+                   ground_surface_part=geometry.polyline_coordinates(mass.ground_part),
+                   failure_surface=geometry.polyline_coordinates(mass.failure_surface),
+                   triggered_nodes=mass.n_nodes)
+    return out
+
+
+def run(case: Case, folder: Path, progress=None) -> StageResult:
+    folder.mkdir(parents=True, exist_ok=True)
+    t0 = time.monotonic()
+    mesh_slope(case, folder)
+    t_mesh = time.monotonic() - t0
+    freefem.write_params(folder / "params.idp", slope_params(case),
+                         header=f"stage slope of case {case.name}")
+    run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
+                                  override_dirs=[case.folder], progress=progress)
+    raw = read_result_json(folder)
+    t1 = time.monotonic()
+    figures = dict(raw)
+    warnings = []
+    if raw.get("failed") and (folder / "displacement_jump.csv").is_file():
+        figures.update(triggered_figures(case, *read_jump(folder)))
+        if figures["triggered_area"] <= 0:
+            warnings.append("the slope failed but no triggered mass was found at the threshold; "
+                            "lower slope.jump_threshold")
+    else:
+        figures.update(triggered_area=0.0, triggered_polygon=[], ground_surface_part=[],
+                       failure_surface=[])
+        if not raw.get("initial_state_converged", True):
+            warnings.append("the initial state (gravity, starting water table) did not converge: "
+                            "the slope is unstable from the start; lower the water table "
+                            "(seepage.table_depth) or check the strengths")
+        elif raw.get("reached_surface_without_failure"):
+            warnings.append("the slope did not fail with the water table at the surface")
+        elif raw.get("reached_max_factor_without_failure"):
+            warnings.append("no failure up to slope.srf_max; raise it")
+    return StageResult(NAME, folder, figures,
+                       timings={"mesh": t_mesh, "freefem": run_info.elapsed,
+                                "triggered_mass": time.monotonic() - t1},
+                       files={"converged": "slope_converged.vtu", "diverged": "slope_diverged.vtu",
+                              "jump": "displacement_jump.csv", "mesh": "mesh.msh",
+                              "log": "freefem.log", "script": str(run_info.script_source)},
+                       warnings=warnings)

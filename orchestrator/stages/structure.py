@@ -1,0 +1,191 @@
+"""Stage "structure": the building under the impact pressure, capacity curve and damage class.
+
+Meshes the members (one region each), labels the outer boundary (support, impacted wall, slab
+loads), writes the parameters of ``structure.edp`` and reads its result. The impact pressure is
+a table of height above the impacted wall's base [m] and pressure [Pa], from the case or from
+the propagation stage (``load`` argument). Result figures (units): first_yield_force, capacity,
+peak_force (demand) [N over the loaded width; N/m for thickness 1 m], peak_displacement [m],
+drift_ratio [-], capacity_demand_ratio [-], damage_class (0 little or none, 1 medium,
+2 considerable), damage_state, plane_mode; curve arrays force / displacement.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from shapely.geometry import Polygon
+
+from .. import freefem, geometry, meshing
+from ..case import Case, structure_support_level
+from .base import StageResult, read_result_json
+
+NAME = "structure"
+SCRIPT = "structure.edp"
+MODEL_CODES = {"elastic": 0, "von_mises": 1, "drucker_prager": 2}
+DP_MATCH_CODES = {"plane_strain": 0, "outer": 1, "inner": 2, "uniaxial": 3}
+CAP_FACTOR_DEFAULT = 30.0  # displacement cap = 30 x first-yield displacement when not given
+
+
+@dataclass
+class ImpactLoad:
+    """Pressure along the impacted wall: heights above its base [m], pressures [Pa], and the
+    peak impact force per metre of building width [N/m] (0: not given)."""
+
+    heights: list[float]
+    pressures: list[float]
+    peak_force: float
+
+
+def load_from_case(case: Case) -> ImpactLoad:
+    load = case.section("structure")["load"]
+    return ImpactLoad(list(load["pressure_height"]), list(load["pressure"]), float(load["peak_force"]))
+
+
+@dataclass
+class BuildingGeometry:
+    body: object  # shapely Polygon
+    flow_sign: float
+    support_level: float
+    wall_base: float  # m, lowest point of the impacted wall
+    wall_top: float  # m
+    wall_x: float  # m, abscissa of the impacted wall (mean of its pieces)
+    wall_thickness: float  # m, out-of-plane thickness of the member(s) carrying the wall
+    height: float  # m, from the support level to the top of the building
+
+
+def building_geometry(case: Case) -> BuildingGeometry:
+    st = case.section("structure")
+    members = [m["polygon"] for m in st["members"]]
+    body = geometry.building_body(members)
+    flow_sign = 1.0 if st["flow_direction"] == "+x" else -1.0
+    level = structure_support_level(case.data)
+    classify = geometry.structure_classifier(body, flow_sign, level,
+                                             [s["segment"] for s in st["slab_loads"]])
+    wall = [p for p in geometry.boundary_pieces(members)
+            if classify(*geometry.outward_normal(body, p)) == geometry.LABEL_IMPACT]
+    ys = [c[1] for p in wall for c in p.coords]
+    xs = [c[0] for p in wall for c in p.coords]
+    thickness = 0.0
+    for member in st["members"]:
+        poly = Polygon(member["polygon"])
+        if any(poly.boundary.distance(p.centroid) < 1e-9 * max(body.length, 1) for p in wall):
+            thickness = max(thickness, member["thickness"])
+    return BuildingGeometry(body, flow_sign, level, min(ys), max(ys), float(np.mean(xs)),
+                            thickness, body.bounds[3] - level)
+
+
+def mesh_building(case: Case, folder: Path, bg: BuildingGeometry) -> meshing.MeshInfo:
+    st = case.section("structure")
+    classify = geometry.structure_classifier(bg.body, bg.flow_sign, bg.support_level,
+                                             [s["segment"] for s in st["slab_loads"]])
+    names = {geometry.LABEL_FREE: "free", geometry.LABEL_SUPPORT: "support",
+             geometry.LABEL_IMPACT: "impacted_wall"}
+    names.update({geometry.LABEL_SLAB0 + k: f"slab_load{k}" for k in range(len(st["slab_loads"]))})
+    return meshing.mesh_regions([m["polygon"] for m in st["members"]], folder / "mesh.msh",
+                                st["mesh_size"], classify, (), names)
+
+
+def structure_params(case: Case, bg: BuildingGeometry, load: ImpactLoad) -> dict:
+    """The parameters structure.edp reads (see its header)."""
+    st = case.section("structure")
+    materials = {m["name"]: m for m in st["materials"]}
+    rows = [materials[m["material"]] for m in st["members"]]
+    roof = st.get("roof_point") or [bg.wall_x, bg.wall_top]
+    cuts = st["sections"]
+    springs = st["support"] == "springs"
+    return {
+        "planeMode": 0 if st["plane_mode"] == "plane_stress" else 1,
+        "regionIds": [i + 1 for i in range(len(rows))],
+        "matModel": [MODEL_CODES[r["model"]] for r in rows],
+        "matE": [float(r["young_modulus"]) for r in rows],
+        "matNu": [float(r["poisson_ratio"]) for r in rows],
+        "matRho": [float(r["density"]) for r in rows],
+        "matYield": [float(r.get("yield_stress") or 0.0) for r in rows],
+        "matCohesion": [float(r.get("cohesion") or 0.0) for r in rows],
+        "matFriction": [float(r.get("friction_angle") or 0.0) for r in rows],
+        "matDilatancy": [float(r.get("dilation_angle") if r.get("dilation_angle") is not None
+                               else (r.get("friction_angle") or 0.0)) for r in rows],
+        "matThickness": [float(m["thickness"]) for m in st["members"]],
+        "dpMatch": DP_MATCH_CODES[st["drucker_prager_match"]],
+        "gravity": float(st["gravity"]),
+        "fixedLabels": [] if springs else [float(geometry.LABEL_SUPPORT)],
+        "rollerXLabels": [],
+        "rollerYLabels": [],
+        "springLabels": [float(geometry.LABEL_SUPPORT)] if springs else [],
+        "springKn": [float(st["spring_normal_stiffness"])] if springs else [],
+        "springKs": [float(st["spring_shear_stiffness"])] if springs else [],
+        "slabLabels": [float(geometry.LABEL_SLAB0 + k) for k in range(len(st["slab_loads"]))],
+        "slabLoads": [float(s["pressure"]) for s in st["slab_loads"]],
+        "nDeadSteps": int(st["dead_load_steps"]),
+        "impactLabel": geometry.LABEL_IMPACT,
+        "impactY": [bg.wall_base + h for h in load.heights],
+        "impactP": [float(p) for p in load.pressures],
+        "ctrlX": float(roof[0]),
+        "ctrlY": float(roof[1]),
+        "ctrlDirX": bg.flow_sign,
+        "ctrlDirY": 0.0,
+        "peakForce": float(load.peak_force) * bg.wall_thickness,
+        "dispMax": float(st["displacement_cap"]) or -CAP_FACTOR_DEFAULT,
+        "nSteps": int(st["load_steps"]),
+        "maxCutbacks": int(st["max_cutbacks"]),
+        "newtonTol": float(st["newton_tolerance"]),
+        "newtonMaxIt": int(st["newton_max_iterations"]),
+        "capTol": float(st["capacity_tolerance"]),
+        "yieldSecantDrop": float(st["yield_secant_drop"]),
+        "stopAtCapacity": bool(st["stop_at_capacity"]),
+        "cutX0": [float(c["segment"][0][0]) for c in cuts],
+        "cutY0": [float(c["segment"][0][1]) for c in cuts],
+        "cutX1": [float(c["segment"][1][0]) for c in cuts],
+        "cutY1": [float(c["segment"][1][1]) for c in cuts],
+        "cutPoints": 40,
+    }
+
+
+def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None) -> StageResult:
+    folder.mkdir(parents=True, exist_ok=True)
+    load = load or load_from_case(case)
+    t0 = time.monotonic()
+    bg = building_geometry(case)
+    info = mesh_building(case, folder, bg)
+    t_mesh = time.monotonic() - t0
+    freefem.write_params(folder / "params.idp", structure_params(case, bg, load),
+                         header=f"stage structure of case {case.name}")
+    run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
+                                  override_dirs=[case.folder], progress=progress)
+    raw = read_result_json(folder)
+    figures = dict(raw)
+    width = bg.wall_thickness or 1.0
+    demand = raw.get("peak_force") or 0.0
+    capacity = raw.get("capacity")
+    figures.update(
+        loaded_width=width,
+        building_height=bg.height,
+        peak_force_per_width=demand / width,
+        capacity_per_width=(capacity / width) if capacity is not None else None,
+        capacity_demand_ratio=(capacity / demand)
+        if demand and capacity and raw.get("first_yield_force") is not None else None,
+        drift_ratio=(raw["peak_displacement"] / bg.height)
+        if raw.get("peak_displacement") is not None and demand else None,
+        collapse_criterion=(f"capacity = force on the plateau where the tangent stiffness of the "
+                            f"force-roof displacement curve stays below "
+                            f"{case.section('structure')['capacity_tolerance']:g} x the initial "
+                            f"stiffness; collapse when the demand exceeds it"),
+        elastic_criterion=(f"elastic while the demand is below the structural yield force, where "
+                           f"the secant stiffness has dropped by "
+                           f"{case.section('structure')['yield_secant_drop']:g} of the initial"),
+        mesh_triangles=info.n_triangles,
+    )
+    warnings = []
+    if not raw.get("all_steps_converged", True):
+        warnings.append("some load steps did not converge; see freefem.log")
+    if demand and capacity is not None and not raw.get("capacity_reached") and demand >= capacity:
+        warnings.append("the demand exceeds the largest force traced but no plateau was reached: "
+                        "raise structure.displacement_cap")
+    return StageResult(NAME, folder, figures,
+                       timings={"mesh": t_mesh, "freefem": run_info.elapsed},
+                       files={"curve": "curve.csv", "fields": "structure_final.vtu",
+                              "fields_at_peak": "structure_peak.vtu", "mesh": "mesh.msh",
+                              "log": "freefem.log", "script": str(run_info.script_source)},
+                       warnings=warnings)

@@ -1,0 +1,63 @@
+"""Stage "structure" through the case file: the three fictive buildings of the paper's Sect. 4
+(one geometry, one load, three materials) land in three different damage classes, and bad
+structural input is refused before FreeFEM runs."""
+from __future__ import annotations
+
+import pytest
+
+from orchestrator.case import CaseError, load_case
+from orchestrator.stages import structure
+
+from conftest import CASES
+
+EXPECTED_CLASS = {"fictive-building-elastic": 0, "fictive-building": 1,
+                  "fictive-building-collapse": 2}
+
+
+@pytest.mark.parametrize("name", list(EXPECTED_CLASS))
+def test_fictive_buildings_take_their_damage_class(name, tmp_path):
+    case = load_case(CASES / name / "case.toml", ["structure.mesh_size=0.15"])
+    fig = structure.run(case, tmp_path / name).figures
+    assert fig["plane_mode"] == "plane_stress"
+    assert fig["damage_class"] == EXPECTED_CLASS[name], fig["damage_state"]
+    # The impact load the solver applied equals the table's integral (141.5 kN/m by hand; the
+    # quadrature on edges that straddle table breakpoints adds < 1e-4).
+    assert fig["impact_force_ref"] == pytest.approx(141.5e3, rel=1e-4)
+    # Equilibrium: the horizontal reaction balances the impact force at every step.
+    for force, rx in zip(fig["force"], fig["reaction_x"]):
+        assert abs(force + rx) <= 1e-6 * max(abs(force), 1.0)
+    if EXPECTED_CLASS[name] == 2:
+        assert fig["capacity"] < 150e3 and fig["capacity_demand_ratio"] < 1
+    if EXPECTED_CLASS[name] == 1:
+        assert fig["structural_yield_force"] < 150e3 < fig["capacity"]
+        assert fig["capacity_demand_ratio"] > 1 and 0 < fig["drift_ratio"] < 0.01
+
+
+BUILDING = CASES / "fictive-building" / "case.toml"
+
+
+def edited(tmp_path, old, new):
+    text = BUILDING.read_text()
+    assert old in text
+    path = tmp_path / "case.toml"
+    path.write_text(text.replace(old, new, 1))
+    return path
+
+
+@pytest.mark.parametrize("what, old, new, words", [
+    ("floating member", "polygon = [[0.25, 3.0], [5.75, 3.0], [5.75, 3.2], [0.25, 3.2]]",
+     "polygon = [[1.25, 3.0], [4.75, 3.0], [4.75, 3.2], [1.25, 3.2]]", "floats free"),
+    ("overlapping members", "polygon = [[0.25, 3.0], [5.75, 3.0], [5.75, 3.2], [0.25, 3.2]]",
+     "polygon = [[0.1, 3.0], [5.75, 3.0], [5.75, 3.2], [0.1, 3.2]]", "overlaps"),
+    ("zero thickness", "thickness = 1.0 ", "thickness = 0.0 ", "must be > 0"),
+    ("no support", 'support = "fixed"', 'support = "fixed"\nsupport_level = -1.0', "no support"),
+    ("unknown material", 'name = "roof slab"\npolygon = [[0, 6.0], [6, 6.0], [6, 6.2], [0, 6.2]]\nmaterial = "reinforced concrete"',
+     'name = "roof slab"\npolygon = [[0, 6.0], [6, 6.0], [6, 6.2], [0, 6.2]]\nmaterial = "reinforced concrete "', "names no"),
+    ("yield stress missing", "yield_stress = 3.5e6", "", "required for model"),
+    ("pressure table length", "pressure = [80.0e3, 75.0e3, 65.0e3, 50.0e3, 35.0e3, 18.0e3, 0.0]",
+     "pressure = [80.0e3, 75.0e3, 65.0e3]", "values for 7 heights"),
+])
+def test_bad_structure_is_refused_before_running(tmp_path, what, old, new, words):
+    with pytest.raises(CaseError) as info:
+        load_case(edited(tmp_path, old, new))
+    assert words in str(info.value), (what, str(info.value))
