@@ -94,12 +94,17 @@ def plot_slope_mechanism(case: Case, result: StageResult) -> Path | None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     fig_data = result.figures
+
+    def number(key: str) -> str:
+        value = fig_data.get(key)
+        return "?" if value is None else f"{value:.3g}"
+
     if fig_data.get("analysis_mode") == "strength_reduction":
-        title = f"factor of safety {fig_data.get('factor_of_safety_converged', float('nan')):.3f}" \
-                f" - {fig_data.get('factor_of_safety_diverged', float('nan')):.3f}"
+        title = (f"factor of safety {number('factor_of_safety_converged')} - "
+                 f"{number('factor_of_safety_diverged')}")
     else:
-        title = (f"critical water depth {fig_data.get('critical_water_depth_diverged', float('nan')):.2f}"
-                 f" - {fig_data.get('critical_water_depth_converged', float('nan')):.2f} m")
+        title = (f"critical water depth {number('critical_water_depth_diverged')} - "
+                 f"{number('critical_water_depth_converged')} m")
     ax.set_title(f"{case.name}: failure mechanism, {title}")
     ax.legend(loc="lower left", fontsize=8)
     path = result.folder / "mechanism.png"

@@ -24,11 +24,16 @@ def test_run_demo_writes_every_output(demo_case_dir, tmp_path):
     for name in ("params.idp", "seepage.edp", "freefem.log", "result.json", "seepage.vtu",
                  "mesh.msh", "rerun.sh", "seepage.png", "lib/seepage.idp"):
         assert (stage / name).is_file(), name
+    for name in ("slope.edp", "result.json", "slope_converged.vtu", "slope_diverged.vtu",
+                 "displacement_jump.csv", "mechanism.png"):
+        assert (out / "demo" / "slope" / name).is_file(), name
     summary = json.loads((out / "demo" / "summary.json").read_text())
     entry = summary["stages"]["seepage"]
     assert entry["status"] == "done"
     assert entry["figures"]["converged"] is True
     assert set(entry["timings"]) >= {"mesh", "freefem", "figures", "total"}
+    slope = summary["stages"]["slope"]["figures"]
+    assert slope["failed"] and slope["triggered_area"] > 0
     vtu = meshio.read(stage / "seepage.vtu")
     assert {"head", "pore_pressure"} <= set(vtu.point_data)
     # The run folder re-runs by hand with one command and gives the same result.
@@ -44,7 +49,8 @@ def test_script_override_in_case_folder_is_used_and_logged(demo_case_dir, tmp_pa
                                         'jsonNumber(jf, "edited_by_engineer", 1);\n  jsonEnd(jf, "seepage");')
     (demo_case_dir / "seepage.edp").write_text(edited)
     out = tmp_path / "runs"
-    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--no-figures")
+    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--no-figures",
+                   "--stages", "seepage")
     assert proc.returncode == 0, proc.stderr
     stage = out / "demo" / "seepage"
     assert json.loads((stage / "result.json").read_text())["edited_by_engineer"] == 1
@@ -54,7 +60,7 @@ def test_script_override_in_case_folder_is_used_and_logged(demo_case_dir, tmp_pa
 def test_failing_stage_exits_non_zero_and_keeps_summary(demo_case_dir, tmp_path):
     (demo_case_dir / "seepage.edp").write_text((DATA / "broken" / "runtime_error.edp").read_text())
     out = tmp_path / "runs"
-    proc = slidepm("run", str(demo_case_dir), "--out", str(out))
+    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--stages", "seepage")
     assert proc.returncode == 3
     assert "Traceback" not in proc.stderr
     assert "runtime error" in proc.stderr and "Out of bound" in proc.stderr
@@ -72,7 +78,7 @@ def test_list_and_help():
 def test_set_override_changes_the_run(demo_case_dir, tmp_path):
     out = tmp_path / "runs"
     proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--no-figures",
-                   "--set", "seepage.table_depth=2.0")
+                   "--stages", "seepage", "--set", "seepage.table_depth=2.0")
     assert proc.returncode == 0, proc.stderr
     result = json.loads((out / "demo" / "seepage" / "result.json").read_text())
     assert result["table_left"] == 20.0  # 22 m surface - 2 m

@@ -121,6 +121,10 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
     warnings = []
     if raw.get("failed") and (folder / "displacement_jump.csv").is_file():
         figures.update(triggered_figures(case, *read_jump(folder)))
+        if not raw.get("initial_state_converged", True):
+            warnings.append("the slope already fails at the starting water table (or under its "
+                            "own weight): the mechanism is that of the initial state; start from "
+                            "a deeper table (seepage.table_depth) to find the critical level")
         if figures["triggered_area"] <= 0:
             warnings.append("the slope failed but no triggered mass was found at the threshold; "
                             "lower slope.jump_threshold")
