@@ -153,6 +153,16 @@ STRUCT_SECTION = Section(
     table_array=True,
 )
 
+STRUCT_DIAGRAM = Section(
+    "A member along which the bending moment, normal and shear force diagrams are drawn at the "
+    "peak impact force (cuts across the member at equal spacing along its long axis).",
+    {
+        "member": Key("str", "Name of one of the [[structure.members]]."),
+        "cuts": Key("int", "Number of cuts along the member.", default=15, low=3, high=200),
+    },
+    table_array=True,
+)
+
 STRUCT_LOAD = Section(
     "The impact load: a pressure distribution along the impacted wall and the peak force it is "
     "scaled to. Given here when the structure stage runs alone; the propagation stage provides "
@@ -320,7 +330,7 @@ SCHEMA: dict[str, Section] = {
         },
         subsections={"materials": STRUCT_MATERIAL, "members": STRUCT_MEMBER,
                      "slab_loads": STRUCT_SLAB_LOAD, "sections": STRUCT_SECTION,
-                     "load": STRUCT_LOAD},
+                     "diagrams": STRUCT_DIAGRAM, "load": STRUCT_LOAD},
     ),
     "run": Section(
         "How the stages are run.",
@@ -868,6 +878,13 @@ def _check_structure(data: dict, fname: str, problems: list[Problem]) -> None:
             problems.append(Problem(fname, f"structure.slab_loads[{k}].segment", slab["segment"],
                                     "touches no outer edge of the building",
                                     "put the segment on the top face of a slab"))
+    names = [m["name"] for m in members]
+    for k, diagram in enumerate(st["diagrams"]):
+        if diagram["member"] not in names:
+            close = difflib.get_close_matches(diagram["member"], names, n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
+            problems.append(Problem(fname, f"structure.diagrams[{k}].member", diagram["member"],
+                                    "names no member", hint + "use a [[structure.members]] name"))
     load = st["load"]
     heights, pressures = load.get("pressure_height"), load.get("pressure")
     standalone = "propagation" not in data["case"]["stages"]

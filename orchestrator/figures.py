@@ -197,11 +197,47 @@ def plot_section_forces(case: Case, result: StageResult) -> Path | None:
     return path
 
 
+def plot_moment_diagram(case: Case, result: StageResult) -> Path | None:
+    """Like the paper's Figure 12: bending moment drawn along the chosen members at the peak
+    impact force (kNm per metre of width), on the building's outline."""
+    diagrams = result.figures.get("member_diagrams") or []
+    if not diagrams:
+        return None
+    width = result.figures.get("loaded_width") or 1.0
+    fig, ax = plt.subplots(figsize=(6.5, 5.5))
+    for member in case.section("structure")["members"]:
+        pts = np.array(member["polygon"] + [member["polygon"][0]])
+        ax.fill(pts[:, 0], pts[:, 1], color="0.9", ec="0.5", lw=0.6)
+    span = max(np.ptp([p[0] for m in case.section("structure")["members"] for p in m["polygon"]]),
+               np.ptp([p[1] for m in case.section("structure")["members"] for p in m["polygon"]]))
+    m_max = max(max(abs(v) for v in d["M"]) for d in diagrams) or 1.0
+    scale = 0.12 * span / m_max
+    for d in diagrams:
+        axis = np.asarray(d["axis"])
+        across = np.array([-axis[1], axis[0]])
+        base = np.column_stack([d["x"], d["y"]])
+        tip = base + scale * np.asarray(d["M"])[:, None] * across
+        ax.plot(tip[:, 0], tip[:, 1], color="C3", lw=1.5)
+        for b, t in zip(base, tip):
+            ax.plot([b[0], t[0]], [b[1], t[1]], color="C3", lw=0.6)
+        k = int(np.argmax(np.abs(d["M"])))
+        ax.annotate(f"{d['M'][k] / width / 1e3:.1f} kNm/m", tip[k], fontsize=8, color="C3")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"{case.name}: bending moment at the peak impact force")
+    path = result.folder / "moment_diagram.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 PLOTTERS = {
     "seepage": {"head_map": plot_seepage},
     "slope": {"mechanism": plot_slope_mechanism},
     "structure": {"capacity_curve": plot_capacity_curve, "plastic_zones": plot_plastic_zones,
-                  "section_forces": plot_section_forces},
+                  "section_forces": plot_section_forces, "moment_diagram": plot_moment_diagram},
 }
 
 

@@ -187,3 +187,41 @@ def outward_normal(body, piece: LineString) -> tuple[np.ndarray, np.ndarray, np.
     if body.contains(shapely.Point(*(mid + eps * normal))):
         normal = -normal
     return mid, tangent, normal
+
+
+def member_cuts(polygon: Coordinates, n: int) -> tuple[list[LineString], list[float], np.ndarray]:
+    """``n`` cuts across a member, perpendicular to the long axis of its minimum rotated
+    rectangle, at equal spacing (half a spacing from each end), each shrunk by 0.1 % to stay
+    inside and oriented so that its normal is the axis (N > 0 in tension along the member). Returns the cuts, their positions along the axis [m] from the axis start, and the
+    axis's unit vector."""
+    poly = Polygon(polygon)
+    rect = np.asarray(poly.minimum_rotated_rectangle.exterior.coords)[:4]
+    sides = [rect[1] - rect[0], rect[2] - rect[1]]
+    axis = max(sides, key=np.linalg.norm)
+    length = float(np.linalg.norm(axis))
+    axis = axis / length
+    if abs(axis[1]) > abs(axis[0]):
+        axis = axis if axis[1] > 0 else -axis  # vertical members run upwards
+    elif axis[0] < 0:
+        axis = -axis  # horizontal members run to the right
+    across = np.array([-axis[1], axis[0]])
+    proj = rect @ axis
+    origin = rect.mean(axis=0) - (rect.mean(axis=0) @ axis) * axis
+    reach = 2 * max(np.linalg.norm(s) for s in sides)
+    cuts, positions = [], []
+    lo = proj.min()
+    for i in range(n):
+        s = lo + (i + 0.5) * length / n
+        centre = origin + s * axis
+        line = LineString([centre - reach * across, centre + reach * across]).intersection(poly)
+        if line.is_empty:
+            continue
+        if line.geom_type != "LineString":
+            line = max(line.geoms, key=lambda g: g.length)
+        a, b = np.asarray(line.coords[0]), np.asarray(line.coords[-1])
+        if (b - a) @ np.array([axis[1], -axis[0]]) < 0:
+            a, b = b, a  # orient t so that the cut's normal (t turned +90 deg) is the axis
+        mid, half = 0.5 * (a + b), 0.5 * (b - a) * 0.999
+        cuts.append(LineString([mid - half, mid + half]))
+        positions.append(float(s - lo))
+    return cuts, positions, axis

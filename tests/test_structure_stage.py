@@ -31,6 +31,14 @@ def test_fictive_buildings_take_their_damage_class(name, tmp_path):
     if EXPECTED_CLASS[name] == 1:
         assert fig["structural_yield_force"] < 150e3 < fig["capacity"]
         assert fig["capacity_demand_ratio"] > 1 and 0 < fig["drift_ratio"] < 0.01
+        # Moment diagrams along the two chosen members, at the peak step.
+        wall, slab = fig["member_diagrams"]
+        assert wall["member"] == "uphill wall" and len(wall["M"]) == 19
+        assert slab["member"] == "floor slab" and len(slab["M"]) == 15
+        # The wall is pushed by 141.5 kN/m x load factor below its floor-level prop: its largest
+        # moment is below the floor slab (y < 3 m), as in a propped cantilever.
+        k = max(range(19), key=lambda i: abs(wall["M"][i]))
+        assert wall["y"][k] < 3.0
 
 
 BUILDING = CASES / "fictive-building" / "case.toml"

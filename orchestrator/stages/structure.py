@@ -87,13 +87,47 @@ def mesh_building(case: Case, folder: Path, bg: BuildingGeometry) -> meshing.Mes
                                 st["mesh_size"], classify, (), names)
 
 
+def diagram_cuts(case: Case) -> list[dict]:
+    """Cuts of each [[structure.diagrams]] member, numbered after the user's sections."""
+    st = case.section("structure")
+    members = {m["name"]: m for m in st["members"]}
+    first = len(st["sections"])
+    out = []
+    for diagram in st["diagrams"]:
+        cuts, positions, axis = geometry.member_cuts(members[diagram["member"]]["polygon"],
+                                                     diagram["cuts"])
+        out.append({"member": diagram["member"], "cuts": cuts, "positions": positions,
+                    "axis": [float(axis[0]), float(axis[1])],
+                    "first_cut": first})
+        first += len(cuts)
+    return out
+
+
+def member_diagrams(case: Case, raw: dict) -> list[dict]:
+    """N, V, M [N, N, N m over the thickness] along each diagram member at the peak step."""
+    step = raw.get("peak_step")
+    if step is None or step < 0:
+        return []
+    out = []
+    for diagram in diagram_cuts(case):
+        idx = range(diagram["first_cut"], diagram["first_cut"] + len(diagram["cuts"]))
+        out.append({"member": diagram["member"], "axis": diagram["axis"],
+                    "position": diagram["positions"],
+                    "x": [float(c.centroid.x) for c in diagram["cuts"]],
+                    "y": [float(c.centroid.y) for c in diagram["cuts"]],
+                    **{key: [float(raw[f"cut{c}_{key}"][step]) for c in idx] for key in ("N", "V", "M")}})
+    return out
+
+
 def structure_params(case: Case, bg: BuildingGeometry, load: ImpactLoad) -> dict:
     """The parameters structure.edp reads (see its header)."""
     st = case.section("structure")
     materials = {m["name"]: m for m in st["materials"]}
     rows = [materials[m["material"]] for m in st["members"]]
     roof = st.get("roof_point") or [bg.wall_x, bg.wall_top]
-    cuts = st["sections"]
+    cuts = [c["segment"] for c in st["sections"]] + [
+        [list(cut.coords[0]), list(cut.coords[-1])] for diagram in diagram_cuts(case)
+        for cut in diagram["cuts"]]
     springs = st["support"] == "springs"
     return {
         "planeMode": 0 if st["plane_mode"] == "plane_stress" else 1,
@@ -135,10 +169,10 @@ def structure_params(case: Case, bg: BuildingGeometry, load: ImpactLoad) -> dict
         "capTol": float(st["capacity_tolerance"]),
         "yieldSecantDrop": float(st["yield_secant_drop"]),
         "stopAtCapacity": bool(st["stop_at_capacity"]),
-        "cutX0": [float(c["segment"][0][0]) for c in cuts],
-        "cutY0": [float(c["segment"][0][1]) for c in cuts],
-        "cutX1": [float(c["segment"][1][0]) for c in cuts],
-        "cutY1": [float(c["segment"][1][1]) for c in cuts],
+        "cutX0": [float(c[0][0]) for c in cuts],
+        "cutY0": [float(c[0][1]) for c in cuts],
+        "cutX1": [float(c[1][0]) for c in cuts],
+        "cutY1": [float(c[1][1]) for c in cuts],
         "cutPoints": 40,
     }
 
@@ -176,6 +210,7 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None)
                            f"the secant stiffness has dropped by "
                            f"{case.section('structure')['yield_secant_drop']:g} of the initial"),
         mesh_triangles=info.n_triangles,
+        member_diagrams=member_diagrams(case, raw),
     )
     warnings = []
     if not raw.get("all_steps_converged", True):
