@@ -50,6 +50,30 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_study(args) -> int:
+    from . import figures, study
+
+    case_path = resolve_case_path(args.case)
+    fixed = args.set or []
+    case = load_case(case_path, fixed)
+    grid = study.parse_vary(args.vary, case.path, fixed)
+    target = float(args.target.rstrip("%")) / (100.0 if args.target.endswith("%") else 1.0)
+    out = Path(args.out) / f"{case.name}-study"
+    runs = study.run_study(case.path, grid, out, workers=args.workers, fixed=fixed)
+    errors = study.estimate_errors(runs)
+    best = study.recommend(runs, errors, target)
+    csv_path, json_path = study.write_results(out, runs, errors, best, target)
+    picture = figures.plot_study(out, runs, errors, best)
+    print(study.format_table(runs, errors))
+    if best is None:
+        print(f"no run meets the target error {100 * target:g} %: refine further")
+    else:
+        print(f"recommended (cheapest within {100 * target:g} %): run {best.index:03d} "
+              f"{best.settings}, {best.wall_time:.1f} s")
+    print(f"results: {csv_path}, {json_path}, {picture}")
+    return 0 if all(r.status == "done" for r in runs) else EXIT_STAGE_FAILED
+
+
 def _cmd_list(args) -> int:
     import tomllib
 
@@ -85,6 +109,22 @@ def build_parser() -> argparse.ArgumentParser:
     p_val.add_argument("case")
     p_val.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
     p_val.set_defaults(func=_cmd_validate)
+
+    p_study = sub.add_parser("study", help="measure speed against accuracy over settings",
+                             description=(
+        "Run CASE over the grid of --vary settings (several runs at once), estimate each key "
+        "figure's error (Richardson extrapolation when one key is refined by a constant ratio, "
+        "the finest run otherwise), print the table, plot error against time and recommend the "
+        "cheapest setting meeting --target."))
+    p_study.add_argument("case")
+    p_study.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
+                         help="a case key and its values, e.g. slope.mesh_size=2,1.5,1 (repeatable)")
+    p_study.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                         help="a key fixed for every run (repeatable)")
+    p_study.add_argument("--target", default="5%", help="target relative error (default 5%%)")
+    p_study.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
+    p_study.add_argument("--out", default="runs", help="results under OUT/<case>-study/")
+    p_study.set_defaults(func=_cmd_study)
 
     p_list = sub.add_parser("list", help="list the shipped cases", description="List cases/.")
     p_list.set_defaults(func=_cmd_list)

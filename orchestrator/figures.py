@@ -1,6 +1,7 @@
 """Pictures of stage results (PNG, matplotlib), from the files in a run folder only."""
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import matplotlib
@@ -249,3 +250,33 @@ def stage_figures(case: Case, result: StageResult) -> dict[str, str]:
         if path is not None:
             out[role] = path.name
     return out
+
+
+def plot_study(out: Path, runs, errors: dict, best=None) -> Path:
+    """Error against wall time for every run and figure, with the Pareto front: ``study.png``."""
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, (name, e) in enumerate(sorted(errors.items())):
+        pts = sorted((r.wall_time, max(e["errors"][r.index], 1e-8)) for r in runs
+                     if r.index in e["errors"])
+        ax.scatter([p[0] for p in pts], [100 * p[1] for p in pts], color=f"C{k}", label=name)
+        front, best_err = [], math.inf
+        for t, err in pts:
+            if err < best_err:
+                front.append((t, err))
+                best_err = err
+        ax.step([p[0] for p in front], [100 * p[1] for p in front], where="post", color=f"C{k}",
+                alpha=0.6)
+    if best is not None:
+        ax.axvline(best.wall_time, color="k", ls=":", label=f"recommended: run {best.index:03d}")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("wall time [s]")
+    ax.set_ylabel("estimated error [%]")
+    ax.set_title("speed against accuracy (Pareto front per figure)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    path = Path(out) / "study.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,210 @@
+"""Speed against accuracy: run a case over a grid of numerical settings and measure the trade.
+
+Each run is the ordinary pipeline with ``--set`` overrides, in its own folder
+``<out>/<case>-study/run-NNN/``. For each run the study records the stages' key figures, the wall
+time and the peak memory of its FreeFEM processes, estimates every figure's discretisation
+error against the finest run (Richardson extrapolation when three runs refine one key by a
+constant ratio), and recommends the cheapest run whose errors meet a target.
+"""
+from __future__ import annotations
+
+import csv
+import itertools
+import json
+import math
+import resource
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Sequence
+
+from .case import CaseError, Problem, load_case, parse_override
+
+#: The figures a study follows, per stage (scalars only).
+KEY_FIGURES = {
+    "seepage": ["discharge_in"],
+    "slope": ["critical_water_depth", "factor_of_safety", "triggered_area"],
+    "propagation": ["peak_impact_force", "peak_time", "arrival_time", "residual_force"],
+    "structure": ["capacity", "structural_yield_force", "peak_displacement"],
+}
+
+#: Keys whose smaller value means a finer discretisation (the refinement direction).
+REFINING_KEYS = ("mesh_size", "size", "water_rise_step", "water_rise_tolerance", "srf_step",
+                 "srf_tolerance", "tolerance", "dt", "time_step")
+
+
+@dataclass
+class StudyRun:
+    index: int
+    settings: dict[str, object]
+    figures: dict[str, float] = field(default_factory=dict)
+    wall_time: float = 0.0  # s
+    peak_memory_mb: float = 0.0  # MiB, largest FreeFEM child of this run
+    status: str = "done"
+    error: str = ""
+
+
+def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = ()) -> dict[str, list]:
+    """``KEY=V1,V2,...`` options into {key: [values]}; values are read as TOML."""
+    grid = {}
+    for item in items:
+        if "=" not in item:
+            raise CaseError([Problem("--vary", item, None, "must look like KEY=V1,V2,...",
+                                     "write e.g. --vary slope.mesh_size=2,1.5,1")])
+        key, raw = item.split("=", 1)
+        values = []
+        for text in raw.split(","):
+            _, value = parse_override(f"{key}={text}")
+            values.append(value)
+        grid[key.strip()] = values
+    # Validate every combination before anything runs.
+    for combo in itertools.product(*grid.values()):
+        load_case(case_path, [*fixed, *(f"{k}={json.dumps(v)}" for k, v in zip(grid, combo))])
+    return grid
+
+
+def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict:
+    """One study run in a worker process (the pipeline with overrides); returns a plain dict."""
+    from .pipeline import StageFailed, run_case
+
+    case = load_case(case_path, overrides)
+    case.name = f"run-{index:03d}"
+    t0 = time.monotonic()
+    status, error, summary = "done", "", {}
+    try:
+        summary = run_case(case, Path(out), echo=lambda _: None, make_figures=False)
+    except StageFailed as exc:
+        status, error = "failed", str(exc)
+        path = Path(out) / case.name / "summary.json"
+        summary = json.loads(path.read_text()) if path.is_file() else {}
+    wall = time.monotonic() - t0
+    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    figures = {}
+    for stage, entry in summary.get("stages", {}).items():
+        for key in KEY_FIGURES.get(stage, []):
+            value = entry.get("figures", {}).get(key)
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+                figures[f"{stage}.{key}"] = float(value)
+    return {"figures": figures, "wall_time": wall, "peak_memory_mb": peak_kb / 1024.0,
+            "status": status, "error": error}
+
+
+def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 2,
+              echo=print, fixed: Sequence[str] = ()) -> list[StudyRun]:
+    runs = [StudyRun(i, dict(zip(grid, combo)))
+            for i, combo in enumerate(itertools.product(*grid.values()))]
+    out.mkdir(parents=True, exist_ok=True)
+    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+        futures = {pool.submit(_run_one, str(case_path),
+                               [*fixed, *(f"{k}={json.dumps(v)}" for k, v in run.settings.items())],
+                               str(out), run.index): run for run in runs}
+        for future, run in futures.items():
+            result = future.result()
+            run.figures, run.wall_time = result["figures"], result["wall_time"]
+            run.peak_memory_mb, run.status, run.error = (result["peak_memory_mb"],
+                                                         result["status"], result["error"])
+            echo(f"run {run.index:03d} {run.settings}: {run.status} in {run.wall_time:.1f} s")
+    return runs
+
+
+def _fineness(settings: dict) -> tuple:
+    """Sort key: smaller refining values are finer (so sort ascending = finest first)."""
+    return tuple(v if isinstance(v, (int, float)) else 0 for k, v in settings.items()
+                 if k.rsplit(".", 1)[-1] in REFINING_KEYS)
+
+
+def richardson(values: Sequence[float], ratio: float) -> tuple[float, float] | None:
+    """Extrapolated value and observed order from three runs refined by a constant ``ratio``
+    (coarse to fine); None when the differences do not shrink monotonically."""
+    f3, f2, f1 = values  # coarse, medium, fine
+    d32, d21 = f3 - f2, f2 - f1
+    if d21 == 0 or d32 == 0 or d32 / d21 <= 1.0:
+        return None
+    order = math.log(d32 / d21) / math.log(ratio)
+    return f1 - d21 / (ratio ** order - 1.0), order
+
+
+def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
+    """Per figure: the reference (Richardson or the finest run) and each run's relative error."""
+    done = [r for r in runs if r.status == "done"]
+    if not done:
+        return {}
+    finest = min(done, key=lambda r: _fineness(r.settings))
+    out = {}
+    names = sorted({k for r in done for k in r.figures})
+    for name in names:
+        have = [r for r in done if name in r.figures]
+        reference, method, order = finest.figures.get(name), "finest run", None
+        if len(have) >= 3 and len(runs[0].settings) == 1:
+            key = next(iter(runs[0].settings))
+            ordered = sorted(have, key=lambda r: -float(r.settings[key]))[-3:]
+            h = [float(r.settings[key]) for r in ordered]
+            if h[1] > 0 and h[2] > 0 and math.isclose(h[0] / h[1], h[1] / h[2], rel_tol=0.05):
+                extrapolated = richardson([r.figures[name] for r in ordered], h[0] / h[1])
+                if extrapolated is not None:
+                    reference, order = extrapolated
+                    method = "Richardson"
+        if reference is None:
+            continue
+        errors = {r.index: abs(r.figures[name] - reference) / max(abs(reference), 1e-300)
+                  for r in have}
+        out[name] = {"reference": reference, "method": method, "order": order, "errors": errors}
+    return out
+
+
+def recommend(runs: list[StudyRun], errors: dict[str, dict], target: float) -> StudyRun | None:
+    """The cheapest finished run whose every figure's error is below ``target`` (relative)."""
+    ok = [r for r in runs if r.status == "done"
+          and all(e["errors"].get(r.index, math.inf) <= target for e in errors.values())]
+    return min(ok, key=lambda r: r.wall_time) if ok else None
+
+
+def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun | None,
+                  target: float) -> tuple[Path, Path]:
+    names = sorted(errors)
+    csv_path = out / "study.csv"
+    with open(csv_path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        settings = list(runs[0].settings) if runs else []
+        writer.writerow(["run", *settings, "status", "wall_time_s", "peak_memory_mb",
+                         *names, *[f"{n}_rel_error" for n in names]])
+        for r in runs:
+            writer.writerow([r.index, *[r.settings[k] for k in settings], r.status,
+                             f"{r.wall_time:.3f}", f"{r.peak_memory_mb:.1f}",
+                             *[r.figures.get(n, "") for n in names],
+                             *[errors[n]["errors"].get(r.index, "") for n in names]])
+    json_path = out / "study.json"
+    json_path.write_text(json.dumps({
+        "target": target,
+        "runs": [r.__dict__ for r in runs],
+        "errors": {n: {**e, "errors": {str(k): v for k, v in e["errors"].items()}}
+                   for n, e in errors.items()},
+        "recommended": best.__dict__ if best else None,
+    }, indent=2, default=str))
+    return csv_path, json_path
+
+
+def format_table(runs: list[StudyRun], errors: dict) -> str:
+    names = sorted(errors)
+    settings = list(runs[0].settings) if runs else []
+    head = ["run", *settings, "time [s]", "mem [MiB]", *[f"{n} (err)" for n in names]]
+    rows = []
+    for r in runs:
+        cells = [f"{r.index:03d}", *[str(r.settings[k]) for k in settings], f"{r.wall_time:.1f}",
+                 f"{r.peak_memory_mb:.0f}"]
+        for n in names:
+            value = r.figures.get(n)
+            err = errors[n]["errors"].get(r.index)
+            cells.append("-" if value is None else f"{value:.4g} ({100 * err:.2f} %)")
+        if r.status != "done":
+            cells.append(r.status)
+        rows.append(cells)
+    widths = [max(len(str(x)) for x in col) for col in zip(head, *rows)]
+    lines = ["  ".join(str(c).ljust(w) for c, w in zip(head, widths))]
+    lines += ["  ".join(str(c).ljust(w) for c, w in zip(row, widths)) for row in rows]
+    for n in names:
+        e = errors[n]
+        extra = f", observed order {e['order']:.2f}" if e["order"] is not None else ""
+        lines.append(f"reference {n} = {e['reference']:.6g} ({e['method']}{extra})")
+    return "\n".join(lines)

@@ -1,0 +1,73 @@
+"""`slidepm study`: Richardson extrapolation, error estimates, recommendation, end to end."""
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from orchestrator import study
+
+
+def test_richardson_recovers_value_and_order_of_a_power_law():
+    f0, c, p = 2.5, 0.8, 2.0
+    values = [f0 + c * h**p for h in (0.4, 0.2, 0.1)]
+    value, order = study.richardson(values, 2.0)
+    assert value == pytest.approx(f0, rel=1e-12)
+    assert order == pytest.approx(p, rel=1e-12)
+    assert study.richardson([1.0, 2.0, 1.5], 2.0) is None  # not converging monotonically
+
+
+def test_errors_and_recommendation_pick_the_cheapest_run_within_target():
+    runs = [study.StudyRun(i, {"slope.mesh_size": h}, {"slope.factor_of_safety": 1.2 + 0.1 * h**2},
+                           wall_time=t) for i, (h, t) in enumerate([(1.0, 1.0), (0.5, 4.0), (0.25, 16.0)])]
+    errors = study.estimate_errors(runs)
+    e = errors["slope.factor_of_safety"]
+    assert e["method"] == "Richardson" and e["reference"] == pytest.approx(1.2)
+    assert e["errors"][0] == pytest.approx(0.1 / 1.2)
+    assert study.recommend(runs, errors, 0.05).index == 1  # 0.025 / 1.2 = 2.1 % < 5 %
+    assert study.recommend(runs, errors, 1e-6) is None
+
+
+DAM = """
+[case]
+stages = ["seepage"]
+[slope]
+mesh_size = 1.0
+[[slope.layers]]
+polygon = [[0, 0], [10, 0], [10, 6], [0, 6]]
+conductivity = 1e-5
+[seepage]
+table_left = 5.0
+table_right = 1.0
+kr_min = 1e-6
+"""
+
+
+def test_study_on_the_dupuit_dam_extrapolates_towards_the_exact_discharge(tmp_path):
+    path = tmp_path / "dam.toml"
+    path.write_text(DAM)
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "study", str(path),
+                           "--vary", "slope.mesh_size=0.5,0.25,0.125", "--target", "1%",
+                           "--out", str(tmp_path / "runs")], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr + proc.stdout
+    out = tmp_path / "runs" / "dam-study"
+    data = json.loads((out / "study.json").read_text())
+    assert len(data["runs"]) == 3 and all(r["status"] == "done" for r in data["runs"])
+    assert all(r["wall_time"] > 0 and r["peak_memory_mb"] > 0 for r in data["runs"])
+    exact = 1e-5 * (25 - 1) / 20
+    reference = data["errors"]["seepage.discharge_in"]["reference"]
+    assert reference == pytest.approx(exact, rel=0.01)
+    assert (out / "study.csv").is_file() and (out / "study.png").is_file()
+    assert "recommended" in proc.stdout or "no run meets" in proc.stdout
+
+
+def test_study_refuses_a_bad_vary_before_running(tmp_path):
+    path = tmp_path / "dam.toml"
+    path.write_text(DAM)
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "study", str(path),
+                           "--vary", "slope.mesh_siz=1,0.5", "--out", str(tmp_path)],
+                          capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "did you mean 'mesh_size'" in proc.stderr
