@@ -65,6 +65,7 @@ def slope_params(layers: Iterable[Mapping], **overrides) -> dict:
         "slopeDivergeDisp": 10.0,
         "slopeLineSearch": 4,
         "slopeYieldTol": 1.0e-10,
+        "slopeApexStiffness": 0.0,
         "slopeMaxSteps": 200,
         "slopeFootingDisp": 0.0,
         "slopeFootingSteps": 1,
