@@ -1,0 +1,128 @@
+"""Hand-overs between the stages, each a pure function (paper Sect. 2, Figures 1 and 3).
+
+Frames: every stage works in the slope model's frame (x to the right, y up, m), except the
+building, whose members are drawn in their own frame and placed in the scene by a translation
+that puts the uphill face's base at ``building_origin``. Flow goes in +x.
+
+- slope -> propagation: the triggered polygon is the initial mass; the boundary lines follow
+  one polyline from the slope model's left end over the ground surface up to the head scarp, down
+  the failure surface to the toe of the mass, over the ground surface and the user's profile to
+  the building, over the building's hull (up the uphill face, over the roof, down the downhill
+  face) and along a runout plane. The solid is always on the right of this polyline, so every
+  segment has the fluid on its left, as propagation.edp expects.
+- propagation -> structure: the pressure along the impacted wall at the peak, as heights above
+  the wall's base, and the peak force per metre of width.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+import shapely
+from shapely.geometry import LineString, Point, Polygon
+from shapely.geometry.polygon import orient
+
+Coordinates = Sequence[Sequence[float]]
+
+
+@dataclass(frozen=True)
+class BoundaryLine:
+    """A rigid straight boundary line of the propagation model (fluid on its left)."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+    frictional: bool = True  # v = 0; False: frictionless (v.n = 0)
+    wall: bool = False  # the impacted wall
+
+    @property
+    def length(self) -> float:
+        return float(np.hypot(self.x1 - self.x0, self.y1 - self.y0))
+
+
+def _cut(line: LineString, a: float, b: float) -> list[tuple[float, float]]:
+    """Points of ``line`` between curvilinear abscissae a < b (end points included)."""
+    a, b = max(0.0, a), min(line.length, b)
+    pts = [line.interpolate(a).coords[0]]
+    distance = 0.0
+    coords = list(line.coords)
+    for p, q in zip(coords[:-1], coords[1:]):
+        distance += float(np.hypot(q[0] - p[0], q[1] - p[1]))
+        if a < distance < b:
+            pts.append(q)
+    pts.append(line.interpolate(b).coords[0])
+    return pts
+
+
+def building_hull_path(members: Sequence[Coordinates], origin: tuple[float, float]
+                       ) -> tuple[list[tuple[float, float]], int, int]:
+    """The building's outline in the scene, clockwise from the base of the uphill face to the
+    base of the downhill face (the base itself left out), and the index range of the uphill
+    face's segments [first, last)."""
+    body = shapely.union_all([Polygon(m) for m in members])
+    minx, miny, _, _ = body.bounds
+    body = shapely.affinity.translate(body, origin[0] - minx, origin[1] - miny)
+    ring = list(orient(body, sign=-1.0).exterior.coords)[:-1]  # clockwise
+    base = min(p[1] for p in ring)
+    # start at the lowest point on the uphill side, end at the lowest on the downhill side
+    start = min((i for i, p in enumerate(ring) if abs(p[1] - base) < 1e-9), key=lambda i: ring[i][0])
+    ring = ring[start:] + ring[:start]
+    end = max((i for i, p in enumerate(ring) if abs(p[1] - base) < 1e-9), key=lambda i: ring[i][0])
+    path = ring[: end + 1]
+    wall_end = 1
+    while wall_end < len(path) and abs(path[wall_end][0] - path[0][0]) < 1e-9:
+        wall_end += 1
+    return path, 0, wall_end - 1
+
+
+def scene_boundary(ground: LineString, failure_surface: LineString, profile: Coordinates,
+                   members: Sequence[Coordinates], building_origin: tuple[float, float],
+                   runout_length: float, frictionless_roof: bool = True) -> list[BoundaryLine]:
+    """Boundary lines of the propagation model (Figure 3) from the stage-1 ground surface
+    (left to right), the failure surface of the triggered mass, the user's profile from the
+    slope model's right end to the building, and the building's members."""
+    fs = list(failure_surface.coords)
+    if fs[0][0] > fs[-1][0]:
+        fs = fs[::-1]
+    head = ground.project(Point(fs[0]))
+    toe = ground.project(Point(fs[-1]))
+    points = _cut(ground, 0.0, head)[:-1] + fs + _cut(ground, toe, ground.length)[1:]
+    profile = [tuple(map(float, p)) for p in profile]
+    if profile and np.hypot(profile[0][0] - points[-1][0], profile[0][1] - points[-1][1]) < 1e-9:
+        profile = profile[1:]
+    points += profile
+    hull, wall_first, wall_last = building_hull_path(members, building_origin)
+    if np.hypot(hull[0][0] - points[-1][0], hull[0][1] - points[-1][1]) > 1e-9:
+        points.append(hull[0])
+    offset = len(points) - 1
+    points += hull[1:]
+    roof_y = max(p[1] for p in hull)
+    points.append((points[-1][0] + runout_length, points[-1][1]))
+    lines = []
+    for k, (p, q) in enumerate(zip(points[:-1], points[1:])):
+        if np.hypot(q[0] - p[0], q[1] - p[1]) < 1e-9:
+            continue
+        on_wall = offset + wall_first <= k < offset + wall_last
+        on_roof = abs(p[1] - roof_y) < 1e-9 and abs(q[1] - roof_y) < 1e-9
+        lines.append(BoundaryLine(p[0], p[1], q[0], q[1],
+                                  frictional=not (frictionless_roof and on_roof), wall=on_wall))
+    return lines
+
+
+def line_params(lines: Sequence[BoundaryLine]) -> dict[str, list]:
+    """The boundary-line arrays of propagation.edp."""
+    return {
+        "propLineX0": [l.x0 for l in lines], "propLineY0": [l.y0 for l in lines],
+        "propLineX1": [l.x1 for l in lines], "propLineY1": [l.y1 for l in lines],
+        "propLineType": [0 if l.frictional else 1 for l in lines],
+        "propLineWall": [1 if l.wall else 0 for l in lines],
+        "propLineSlip": [0.0 for _ in lines],
+    }
+
+
+def impact_table(heights: Sequence[float], pressures: Sequence[float]) -> float:
+    """Force per metre of width [N/m] of a wall pressure table (trapezoidal, as the structure
+    solver integrates it linearly between the points)."""
+    return float(np.trapezoid(np.asarray(pressures, float), np.asarray(heights, float)))

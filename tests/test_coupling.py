@@ -1,0 +1,60 @@
+"""Hand-overs between the stages (orchestrator/coupling.py)."""
+import numpy as np
+import pytest
+from shapely.geometry import LineString, Point, Polygon
+
+from orchestrator import coupling
+
+GROUND = LineString([(0, 22), (20, 22), (36, 12), (60, 12)])
+# A slip from the head at x = 22 to the toe at x = 35 (both on the ground surface).
+FAILURE = LineString([(22, 20.75), (26, 16.5), (31, 13.8), (35, 12.625)])
+MEMBERS = [[[0, 0], [6, 0], [6, 0.3], [0, 0.3]], [[0, 0.3], [0.25, 0.3], [0.25, 6], [0, 6]],
+           [[5.75, 0.3], [6, 0.3], [6, 6], [5.75, 6]], [[0, 6], [6, 6], [6, 6.2], [0, 6.2]]]
+
+
+def scene():
+    return coupling.scene_boundary(GROUND, FAILURE, [(60, 12), (90, 6)], MEMBERS, (100.0, 6.0),
+                                   runout_length=20.0)
+
+
+def test_boundary_is_one_chain_with_the_fluid_on_the_left():
+    lines = scene()
+    for a, b in zip(lines[:-1], lines[1:]):
+        assert (a.x1, a.y1) == pytest.approx((b.x0, b.y0))
+    assert (lines[0].x0, lines[0].y0) == (0, 22) and lines[-1].x1 == pytest.approx(126.0)
+    building = Polygon([(100, 6), (106, 6), (106, 12.2), (100, 12.2)])
+    for line in lines:
+        d = np.array([line.x1 - line.x0, line.y1 - line.y0]) / line.length
+        mid = np.array([(line.x0 + line.x1) / 2, (line.y0 + line.y1) / 2])
+        left = Point(*(mid + 1e-3 * np.array([-d[1], d[0]])))
+        right = Point(*(mid + 1e-3 * np.array([d[1], -d[0]])))
+        assert not building.contains(left)
+        if line.x0 < 100 - 1e-9 and line.x1 < 100 - 1e-9 and line.x0 < 90:
+            # on the slope and the profile, the solid ground is below, on the right
+            assert right.y < left.y or right.x > left.x
+
+
+def test_the_uphill_face_is_the_wall_and_the_roof_is_frictionless():
+    lines = scene()
+    wall = [l for l in lines if l.wall]
+    assert wall and all(l.x0 == l.x1 == 100.0 and l.y1 > l.y0 for l in wall)
+    assert sum(l.length for l in wall) == pytest.approx(6.2)
+    roof = [l for l in lines if l.y0 == l.y1 == 12.2]
+    assert roof and all(not l.frictional for l in roof)
+    assert all(l.frictional for l in lines if l not in roof)
+
+
+def test_the_failure_surface_replaces_the_ground_under_the_mass():
+    lines = scene()
+    xs = [l.x0 for l in lines]
+    assert 22 in xs and 26 in xs and 31 in xs
+    assert 20 in xs  # the ground's kink upslope of the head is kept
+    params = coupling.line_params(lines)
+    assert len(params["propLineX0"]) == len(lines) and sum(params["propLineWall"]) == len(
+        [l for l in lines if l.wall])
+
+
+def test_impact_table_force_is_the_trapezoid_integral():
+    heights = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
+    pressures = [80e3, 75e3, 65e3, 50e3, 35e3, 18e3, 0.0]
+    assert coupling.impact_table(heights, pressures) == pytest.approx(141.5e3)
