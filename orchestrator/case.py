@@ -175,6 +175,10 @@ STRUCT_LOAD = Section(
                                low=0.0),
         "pressure": Key("list_float", "Impact pressure at those heights (linear in between, zero "
                         "outside).", unit="Pa", optional=True, low=0.0),
+        "pressure_file": Key("str", "Instead of the two lists: a CSV file (path relative to the "
+                             "case file) with columns height [m], pressure [Pa] and one header "
+                             "line, e.g. a propagation run's pressure_at_peak.csv.",
+                             optional=True),
     },
 )
 
@@ -886,6 +890,16 @@ def _check_structure(data: dict, fname: str, problems: list[Problem]) -> None:
             problems.append(Problem(fname, f"structure.diagrams[{k}].member", diagram["member"],
                                     "names no member", hint + "use a [[structure.members]] name"))
     load = st["load"]
+    if load.get("pressure_file") is not None:
+        if load.get("pressure_height") is not None or load.get("pressure") is not None:
+            problems.append(Problem(fname, "structure.load.pressure_file", load["pressure_file"],
+                                    "is given together with pressure_height/pressure",
+                                    "give either the file or the two lists"))
+            return
+        table = _read_pressure_file(Path(fname).parent / load["pressure_file"], fname, problems)
+        if table is None:
+            return
+        load["pressure_height"], load["pressure"] = table
     heights, pressures = load.get("pressure_height"), load.get("pressure")
     standalone = "propagation" not in data["case"]["stages"]
     if (heights is None) != (pressures is None):
@@ -913,3 +927,34 @@ def _check_structure(data: dict, fname: str, problems: list[Problem]) -> None:
         if body.distance(shapely.Point(st["roof_point"])) > 1e-6 * max(body.bounds[2] - body.bounds[0], 1):
             problems.append(Problem(fname, "structure.roof_point", st["roof_point"],
                                     "is not on the building", "give a point on the roof"))
+
+
+def _read_pressure_file(path: Path, fname: str, problems: list[Problem]):
+    """(heights [m], pressures [Pa]) from a two-column CSV with one header line."""
+    key = "structure.load.pressure_file"
+    if not path.is_file():
+        problems.append(Problem(fname, key, str(path), "names no file",
+                                "give the CSV's path relative to the case file"))
+        return None
+    heights, pressures = [], []
+    for n, line in enumerate(path.read_text(errors="replace").splitlines()[1:], start=2):
+        if not line.strip():
+            continue
+        cells = [c.strip() for c in line.split(",")]
+        try:
+            h, p = float(cells[0]), float(cells[1])
+        except (ValueError, IndexError):
+            problems.append(Problem(fname, key, str(path), f"line {n} is not two numbers "
+                                    f"({line[:60]!r})", "write height [m], pressure [Pa] per line"))
+            return None
+        if not (math.isfinite(h) and math.isfinite(p)) or h < 0 or p < 0:
+            problems.append(Problem(fname, key, str(path), f"line {n} has a negative or "
+                                    "non-finite value", "heights and pressures must be >= 0"))
+            return None
+        heights.append(h)
+        pressures.append(p)
+    if len(heights) < 2:
+        problems.append(Problem(fname, key, str(path), "holds fewer than two rows",
+                                "give the pressure at two heights at least"))
+        return None
+    return heights, pressures

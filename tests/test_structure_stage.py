@@ -69,3 +69,21 @@ def test_bad_structure_is_refused_before_running(tmp_path, what, old, new, words
     with pytest.raises(CaseError) as info:
         load_case(edited(tmp_path, old, new))
     assert words in str(info.value), (what, str(info.value))
+
+
+def test_pressure_from_a_file_gives_the_same_load(tmp_path):
+    text = BUILDING.read_text()
+    old = ("pressure_height = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]           # m above the wall base\n"
+           "pressure = [80.0e3, 75.0e3, 65.0e3, 50.0e3, 35.0e3, 18.0e3, 0.0] # Pa")
+    assert old in text
+    (tmp_path / "case.toml").write_text(text.replace(old, 'pressure_file = "wall.csv"'))
+    (tmp_path / "wall.csv").write_text("height_m,pressure_Pa\n0,80000\n0.5,75000\n1,65000\n"
+                                       "1.5,50000\n2,35000\n2.5,18000\n3,0\n")
+    from_file = load_case(tmp_path / "case.toml").section("structure")["load"]
+    inline = load_case(BUILDING).section("structure")["load"]
+    assert from_file["pressure_height"] == inline["pressure_height"]
+    assert from_file["pressure"] == inline["pressure"]
+    (tmp_path / "wall.csv").write_text("height_m,pressure_Pa\n0,80000\n0.5,abc\n")
+    with pytest.raises(CaseError) as info:
+        load_case(tmp_path / "case.toml")
+    assert "line 3 is not two numbers" in str(info.value)
