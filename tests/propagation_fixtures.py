@@ -1,0 +1,165 @@
+"""Parameter sets and a runner for the stage-2 propagation solver (freefem_scripts/propagation.edp).
+
+Geometry helpers return boundary lines as (x0, y0, x1, y1, type, wall[, slip]) with the fluid on
+the LEFT of (x0, y0) -> (x1, y1); type 0 = frictional (v = 0), 1 = frictionless (v.n = 0);
+slip = Navier slip coefficient beta [Pa s/m] of a frictionless line (tangential traction
+-beta v.t; 0 = none).
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from pathlib import Path
+
+from orchestrator.freefem import FreeFemError, run_script, write_params
+
+FRICTIONAL, FRICTIONLESS = 0, 1
+
+
+def default_params() -> dict:
+    """Every parameter propagation.edp reads, with test defaults (SI units)."""
+    return {
+        "propMassX": [0.0, 1.0, 1.0, 0.0], "propMassY": [0.0, 0.0, 1.0, 1.0],
+        "propMeshSize": 0.1,
+        "propRhoS": 1000.0, "propMuS": 1.0, "propPhases": 1,
+        "propRhoF": 1000.0, "propMuF": 1.0, "propCs0": 1.0, "propDrag": 0.0,
+        "propGx": 0.0, "propGy": -9.81, "propSurfaceTension": 0.0,
+        "propDt": 0.01, "propTEnd": 0.1, "propMaxSteps": 100000, "propMoveFraction": 0.3,
+        "propSteady": False,
+        "propLineX0": [], "propLineY0": [], "propLineX1": [], "propLineY1": [],
+        "propLineType": [], "propLineWall": [], "propLineSlip": [],
+        "propSolidDepth": 0.05, "propSnapTol": 0.05, "propPenalty": 1.0e6,
+        "propRemeshMode": 4, "propMinQual": 0.3, "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3, "propVolumeCorrection": True,
+        "propCorrMaxTotal": 0.02, "propWallTimeLimit": 0.0,
+        "propForceWindow": 0.05, "propFrontDirX": 1.0, "propFrontDirY": 0.0,
+        "propVtkEvery": 0, "propProgressEvery": 50,
+    }
+
+
+def set_lines(params: dict, lines: list[tuple]) -> dict:
+    params["propLineX0"] = [float(l[0]) for l in lines]
+    params["propLineY0"] = [float(l[1]) for l in lines]
+    params["propLineX1"] = [float(l[2]) for l in lines]
+    params["propLineY1"] = [float(l[3]) for l in lines]
+    params["propLineType"] = [int(l[4]) for l in lines]
+    params["propLineWall"] = [int(l[5]) for l in lines]
+    # optional 7th entry: Navier slip coefficient beta [Pa s/m] of a frictionless line
+    params["propLineSlip"] = [float(l[6]) if len(l) > 6 else 0.0 for l in lines]
+    return params
+
+
+def run_propagation(workdir: Path, params: dict, timeout: float = 300.0,
+                    allow_error: bool = False) -> dict:
+    """Write params.idp, run propagation.edp, return result.json plus 'wall_time'.
+
+    The script exits with code 3 after writing result.json when the run stopped with an error
+    (result['error'], result['checks']['no_error'] false). With allow_error that result is
+    returned (with 'freefem_error' set); otherwise the FreeFemError is raised."""
+    workdir = Path(workdir)
+    workdir.mkdir(parents=True, exist_ok=True)
+    write_params(workdir / "params.idp", params, header="propagation test")
+    start = time.monotonic()
+    try:
+        run_script("propagation.edp", workdir, timeout=timeout)
+        failure = None
+    except FreeFemError as exc:
+        if not (allow_error and (workdir / "result.json").is_file()):
+            raise
+        failure = str(exc)
+    result = json.loads((workdir / "result.json").read_text())
+    result["freefem_error"] = failure
+    result["wall_time"] = time.monotonic() - start
+    result["folder"] = str(workdir)
+    return result
+
+
+def read_csv(path: Path) -> dict[str, list[float]]:
+    with open(path) as f:
+        rows = list(csv.DictReader(f))
+    return {k: [float(r[k]) for r in rows] for k in (rows[0].keys() if rows else [])}
+
+
+# ------------------------------------------------------------------------------------------
+# cases
+# ------------------------------------------------------------------------------------------
+def settling_box(width=1.0, col_width=0.5, col_height=0.8, h=0.04, mu=200.0, rho=1000.0,
+                 t_end=2.0, dt=0.02, **over) -> dict:
+    """A column of fluid released in a closed box (floor frictional, walls frictionless);
+    the right wall is the impacted wall. Final depth = col_width * col_height / width."""
+    p = default_params()
+    p.update(propMassX=[width - col_width, width, width, width - col_width],
+             propMassY=[0.0, 0.0, col_height, col_height],
+             propMeshSize=h, propRhoS=rho, propMuS=mu, propRhoF=rho, propMuF=mu,
+             propDt=dt, propTEnd=t_end, propSolidDepth=0.2, propForceWindow=0.2)
+    top = 2.0 * col_height
+    set_lines(p, [(0.0, 0.0, width, 0.0, FRICTIONAL, 0),        # floor
+                  (width, 0.0, width, top, FRICTIONLESS, 1),    # right wall (impacted)
+                  (0.0, top, 0.0, 0.0, FRICTIONLESS, 0)])       # left wall
+    p.update(over)
+    return p
+
+
+def film_on_incline(alpha_deg=30.0, depth=0.05, length=1.0, h=0.005, mu=10.0, rho=1000.0,
+                    slip=0.0, **over) -> dict:
+    """A thin layer on a skew incline through the origin (steady Stokes check): frictional, or
+    with slip > 0 frictionless with the Navier slip coefficient beta = slip [Pa s/m]."""
+    a = math.radians(alpha_deg)
+    tx, ty = math.cos(a), -math.sin(a)       # down the slope
+    nx, ny = -ty, tx                         # normal into the fluid (left of t)
+    x0, y0 = -0.5 * length * tx, -0.5 * length * ty
+    pts = [(x0, y0), (x0 + length * tx, y0 + length * ty),
+           (x0 + length * tx + depth * nx, y0 + length * ty + depth * ny),
+           (x0 + depth * nx, y0 + depth * ny)]
+    p = default_params()
+    p.update(propMassX=[q[0] for q in pts], propMassY=[q[1] for q in pts], propMeshSize=h,
+             propRhoS=rho, propMuS=mu, propRhoF=rho, propMuF=mu, propSteady=True,
+             propSolidDepth=0.05)
+    ext = 0.5 * length
+    set_lines(p, [(x0 - ext * tx, y0 - ext * ty, x0 + (length + ext) * tx, y0 + (length + ext) * ty,
+                   FRICTIONLESS if slip > 0 else FRICTIONAL, 0, slip)])
+    p.update(over)
+    return p
+
+
+def flume(angle_deg=45.0, travel=1.8, box_length=0.3, box_height=0.1, runout=0.3,
+          wall_height=0.3, wall_thickness=0.1, h=0.02, mu=100.0, rho=1379.0, t_end=3.0,
+          dt=0.01, bed=FRICTIONAL, runout_bed=FRICTIONAL, wall=FRICTIONAL, bed_slip=0.0,
+          **over) -> dict:
+    """Flume-like run (paper Sect. 3, dimensions assumed): a block box_length x box_height
+    lying on an incline at angle_deg, released from rest; its front travels `travel` along the
+    incline to the foot, then a horizontal runout of length `runout` to a vertical wall of
+    height wall_height (front face = impacted wall, frictional), a wall top, and a frictionless
+    back face with a floor behind it. Line types: `bed` (incline), `runout_bed` (floor in front
+    of the wall) and `wall` (impacted face, wall top, floor behind the wall); default all
+    frictional (the paper's choice, except the frictionless back of the wall). `bed_slip` > 0:
+    Navier slip coefficient beta [Pa s/m] on the incline and runout (both must then be
+    FRICTIONLESS: v.n = 0 plus the tangential traction -beta v.t)."""
+    a = math.radians(angle_deg)
+    tx, ty = math.cos(a), -math.sin(a)
+    nx, ny = -ty, tx
+    # foot of the incline at the origin, runout along +x, wall front face at x = runout
+    fx, fy = -travel * tx, -travel * ty                      # front of the mass (toe)
+    bx, by = fx - box_length * tx, fy - box_length * ty      # back of the mass
+    mass = [(bx, by), (fx, fy), (fx + box_height * nx, fy + box_height * ny),
+            (bx + box_height * nx, by + box_height * ny)]
+    top_x, top_y = bx - 0.05 * tx, by - 0.05 * ty            # top end of the incline
+    wx, wt, wh = runout, wall_thickness, wall_height
+    lines = [
+        (top_x + 0.5 * nx, top_y + 0.5 * ny, top_x, top_y, FRICTIONLESS, 0),  # back of the box
+        (top_x, top_y, 0.0, 0.0, bed, 0, bed_slip if bed == FRICTIONLESS else 0.0),  # incline
+        (0.0, 0.0, wx, 0.0, runout_bed, 0, bed_slip if runout_bed == FRICTIONLESS else 0.0),
+        (wx, 0.0, wx, wh, wall, 1),                        # impacted wall (front face)
+        (wx, wh, wx + wt, wh, wall, 0),                    # wall top
+        (wx + wt, wh, wx + wt, 0.0, FRICTIONLESS, 0),      # back of the wall
+        (wx + wt, 0.0, wx + wt + 1.0, 0.0, wall, 0),       # floor behind the wall
+    ]
+    p = default_params()
+    p.update(propMassX=[q[0] for q in mass], propMassY=[q[1] for q in mass], propMeshSize=h,
+             propRhoS=rho, propMuS=mu, propRhoF=rho, propMuF=mu, propDt=dt, propTEnd=t_end,
+             propSolidDepth=0.5 * wt, propForceWindow=0.05,
+             propFrontDirX=tx, propFrontDirY=ty)
+    set_lines(p, lines)
+    p.update(over)
+    return p

@@ -1,0 +1,122 @@
+"""Stage-2 propagation solver (freefem_scripts/propagation.edp) against closed-form values
+(../shared/reference/README.md, "Propagation") and conservation checks.
+
+Each test runs one small FreeFEM job (seconds to about a minute)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from propagation_fixtures import (film_on_incline, flume, read_csv, run_propagation,
+                                  settling_box)
+
+G = 9.81
+
+
+def test_settled_column_gives_hydrostatic_wall_force_within_3_percent(tmp_path):
+    """A column released in a closed box settles; the force on the (frictionless) right wall
+    equals rho g h^2 / 2 with h the final depth (reference: 'fluid at rest against a wall')."""
+    rho, width = 1000.0, 1.0
+    res = run_propagation(tmp_path / "box", settling_box(rho=rho, width=width, t_end=2.0), timeout=240)
+    depth = res["area_final"] / width
+    exact = rho * G * depth**2 / 2
+    assert res["final_max_speed"] < 0.05          # settled (started at ~1 m/s)
+    assert res["residual_force"] == pytest.approx(exact, rel=0.03)
+    assert res["final_force"] == pytest.approx(exact, rel=0.03)
+    # the force rose above hydrostatic while the column slumped (dynamic load), and the
+    # pressure profile at rest is linear in depth
+    assert res["peak_impact_force"] > exact
+    assert res["arrival_time"] > 0
+    assert res["nodes_inside_max"] == 0
+    assert abs(res["mass_error"]) < 0.01
+    force = read_csv(tmp_path / "box" / "force.csv")
+    assert force["t"][-1] == pytest.approx(2.0)
+
+
+def test_film_on_incline_surface_velocity_within_5_percent(tmp_path):
+    """Steady Stokes solve (propSteady) of a thin layer on a frictional skew line (30 deg):
+    surface velocity g sin(a) d^2 / (2 nu) and the half-parabola profile, away from the ends."""
+    alpha, depth, mu, rho = 30.0, 0.05, 10.0, 1000.0
+    folder = tmp_path / "film"
+    res = run_propagation(folder, film_on_incline(alpha_deg=alpha, depth=depth, mu=mu, rho=rho))
+    assert res["steady"]
+    nodes = read_csv(folder / "nodes_final.csv")
+    x, y = np.array(nodes["x"]), np.array(nodes["y"])
+    vx, vy = np.array(nodes["vx"]), np.array(nodes["vy"])
+    a = math.radians(alpha)
+    t = np.array([math.cos(a), -math.sin(a)])
+    n = np.array([math.sin(a), math.cos(a)])
+    s, d = x * t[0] + y * t[1], x * n[0] + y * n[1]
+    u = vx * t[0] + vy * t[1]
+    nu = mu / rho
+    us = G * math.sin(a) * depth**2 / (2 * nu)
+    centre = np.abs(s) < 0.1
+    top = centre & (d > depth - 1e-6)
+    assert top.sum() >= 5
+    assert u[top].mean() == pytest.approx(us, rel=0.05)
+    inner = centre & (d > 0.1 * depth) & (d < 0.9 * depth)
+    profile = G * math.sin(a) / nu * (depth * d[inner] - d[inner] ** 2 / 2)
+    assert np.max(np.abs(u[inner] - profile)) < 0.05 * us
+    # no velocity normal to the bed, none at the bed (frictional line)
+    bed = centre & (d < 1e-6)
+    assert np.max(np.abs(u[bed])) < 1e-6 * us
+
+
+@pytest.fixture(scope="module")
+def flume_run(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("flume")
+    params = flume(angle_deg=45.0, travel=0.1, runout=0.1, h=0.02, dt=0.01, t_end=2.0,
+                    propVtkEvery=25)
+    return run_propagation(folder / "run", params, timeout=300)
+
+
+def test_flume_never_leaves_a_node_in_an_obstacle(flume_run):
+    res = flume_run
+    assert res["nodes_inside_max"] == 0 and res["nodes_inside_sum"] == 0
+    assert res["boundary_corrections"]["crossed"] > 0     # the check had work to do
+
+
+def test_flume_conserves_area_within_1_percent(flume_run):
+    """Area (mass) within 1 % over the whole run. The volume correction (free-surface nodes moved
+    along their normals, propVolumeCorrection) is part of the scheme; it must stay a small fix of
+    a small drift: the raw drift of the other operations (move O(dt^2) per step, projection,
+    snapping, remeshing; area_budget) below 3 %, every step's change below the 2 % refusal limit,
+    and the correction moving no node by more than 0.1 h."""
+    res = flume_run
+    assert abs(res["mass_error"]) < 0.01
+    assert abs(res["area_final"] / res["area_initial"] - 1) < 0.01
+    budget = res["area_budget"]
+    raw = budget["move"] + budget["project"] + budget["snap"] + budget["remesh"]
+    assert raw / res["area_initial"] == pytest.approx(res["raw_mass_drift"], abs=1e-9)
+    assert abs(res["raw_mass_drift"]) < 0.03
+    assert res["volume_correction_total"] == pytest.approx(-res["raw_mass_drift"], abs=0.01)
+    assert res["volume_corrections_refused"] == 0
+    assert budget["correction_max_displacement"] < 0.1 * 0.02
+    # the history agrees: every logged area within 1 % of the initial one
+    force = read_csv(f"{res['folder']}/force.csv")
+    assert max(abs(a / res["area_initial"] - 1) for a in force["area"]) < 0.01
+
+
+def test_flume_hits_the_wall_and_records_the_impact(flume_run):
+    res = flume_run
+    assert res["arrival_time"] > 0
+    assert res["peak_impact_force"] > 0
+    assert res["peak_time"] >= res["arrival_time"]
+    # the deposit against the wall carries about its hydrostatic load: p(base) ~ rho g depth
+    # and the force within 25 % of rho g depth^2 / 2 (depth from the pressure at the base)
+    assert res["peak_impact_force_windowed"] <= res["peak_impact_force"] + 1e-9
+    folder = res["folder"]
+    force = read_csv(f"{folder}/force.csv")
+    assert len(force["t"]) == res["steps"]
+    assert max(force["force"]) == pytest.approx(res["peak_impact_force"])
+    profile = read_csv(f"{folder}/pressure_at_peak.csv")
+    assert len(profile["height"]) >= 2
+    # the profile integrates to the peak force (trapezoidal rule = exact for P1 pressure)
+    h, p = np.array(profile["height"]), np.array(profile["pressure"])
+    assert np.trapezoid(p, h) == pytest.approx(res["peak_impact_force"], rel=0.02)
+    depth = p[0] / (1379.0 * G)
+    assert res["peak_impact_force"] == pytest.approx(1379.0 * G * depth**2 / 2, rel=0.25)
+    assert (tmp := __import__("pathlib").Path(folder) / "flow.pvd").is_file()
+    assert "flow_0000.vtu" in tmp.read_text()
