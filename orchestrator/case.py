@@ -239,10 +239,13 @@ SCHEMA: dict[str, Section] = {
                              low=1, high=100000),
             "jump_threshold": Key("float", "Nodes whose displacement jump between the last "
                                   "converged and the first diverged step exceeds this belong to "
-                                  "the triggered mass (relative to the largest jump, or in m).",
+                                  "the triggered mass (relative to the 99th percentile of the "
+                                  "nodal jumps, or in m).",
                                   default=0.1, low=0.0, low_open=True),
-            "jump_threshold_mode": Key("choice", "Whether jump_threshold is relative to the "
-                                       "largest jump or absolute (m).", default="relative",
+            "jump_threshold_mode": Key("choice", "Whether jump_threshold is relative (to the "
+                                       "99th percentile of the jumps: the few largest can blow "
+                                       "up in a diverged iterate) or absolute (m).",
+                                       default="relative",
                                        choices=("relative", "absolute")),
             "sensitivity_thresholds": Key("list_float", "Relative thresholds at which the "
                                           "triggered area is also reported.",

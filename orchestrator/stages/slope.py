@@ -25,6 +25,7 @@ NAME = "slope"
 SCRIPT = "slope.edp"
 MODES = {"water_rise": 0, "strength_reduction": 1}
 INITIAL = {"gravity": 0, "k0": 1}
+REFERENCE_PERCENTILE = 99.0  # relative thresholds refer to this percentile of the nodal jumps
 
 
 def slope_params(case: Case) -> dict:
@@ -86,14 +87,17 @@ def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
     slope = case.section("slope")
     outline = slope_outline(case.data)
     ground = geometry.ground_surface(outline)
-    jmax = float(jump.max()) if len(jump) else 0.0
+    # Reference jump: the 99th percentile, not the maximum, which a diverged iterate can blow up
+    # at a handful of surface nodes (the hull of those alone is a sliver).
+    jmax = float(np.percentile(jump, REFERENCE_PERCENTILE)) if len(jump) else 0.0
     threshold = slope["jump_threshold"] * (jmax if slope["jump_threshold_mode"] == "relative" else 1.0)
     mass = geometry.triggered_mass(points, jump, threshold, outline, ground)
     sensitivity = {}
     for rel in slope["sensitivity_thresholds"]:
         m = geometry.triggered_mass(points, jump, rel * jmax, outline, ground)
         sensitivity[f"{rel:g}"] = m.area if m else 0.0
-    out = {"jump_threshold_used": threshold, "area_sensitivity": sensitivity}
+    out = {"jump_threshold_used": threshold, "area_sensitivity": sensitivity,
+           "jump_reference": jmax, "jump_max": float(jump.max()) if len(jump) else 0.0}
     if mass is None:
         out.update(triggered_area=0.0, triggered_polygon=[], ground_surface_part=[],
                    failure_surface=[], triggered_nodes=0)
