@@ -92,6 +92,43 @@ REFINE = Section(
     table_array=True,
 )
 
+PROP_LINE = Section(
+    "A rigid straight boundary line of the propagation model. The fluid lies on the LEFT of "
+    "start -> end (walk along the ground with the solid on your right).",
+    {
+        "start": Key("point", "First end point [x, y].", unit="m"),
+        "end": Key("point", "Second end point [x, y].", unit="m"),
+        "condition": Key("choice", "frictional: v = 0 (the paper's highly frictional line); "
+                         "frictionless: v.n = 0 (also on skew lines); slip: v.n = 0 and a "
+                         "tangential traction -slip v.t (Navier).", default="frictional",
+                         choices=("frictional", "frictionless", "slip")),
+        "slip": Key("float", "Navier slip coefficient (condition = slip).", unit="Pa s/m",
+                    default=0.0, low=0.0),
+        "wall": Key("bool", "This line is the impacted wall (at most one).", default=False),
+    },
+    table_array=True,
+)
+
+PROP_BINGHAM = Section(
+    "Bingham material mapped to the equivalent Newtonian viscosity (paper Eqs. 10-11), used when "
+    "propagation.viscosity is not given: mu_N = (p tan(phi) + c) / gamma* + mu_B with "
+    "gamma* = path_length / (mass_length * arrival_time).",
+    {
+        "viscosity": Key("float", "Bingham (plastic) viscosity mu_B.", unit="Pa s", optional=True, low=0.0),
+        "friction_angle": Key("float", "Friction angle phi.", unit="deg", optional=True, low=0.0, high=60.0),
+        "cohesion": Key("float", "Cohesion c.", unit="Pa", default=0.0, low=0.0),
+        "arrival_time": Key("float", "Expected arrival time at the wall.", unit="s", low=0.0,
+                            low_open=True, optional=True),
+        "path_length": Key("float", "Travel distance of the mass to the wall.", unit="m",
+                           low=0.0, low_open=True, optional=True),
+        "mass_length": Key("float", "Length scale of the released mass.", unit="m", low=0.0,
+                           low_open=True, optional=True),
+        "mean_pressure": Key("float", "Mean pressure p in a representative step; default: "
+                             "rho g H / 2 with H the mass's area over its length.", unit="Pa",
+                             optional=True, low=0.0),
+    },
+)
+
 STRUCT_MATERIAL = Section(
     "A structural material, referred to by name from members.",
     {
@@ -282,6 +319,63 @@ SCHEMA: dict[str, Section] = {
                            low=0.0, high=30.0, low_open=True),
         },
     ),
+    "propagation": Section(
+        "The flow of the released mass down the slope and its impact (second model of the "
+        "paper): a Lagrangian free-surface incompressible flow, one phase or a two-phase "
+        "mixture, bounded by rigid boundary lines.",
+        {
+            "mass": Key("polygon", "The released mass; from the slope stage when it runs.",
+                        unit="m", optional=True),
+            "phases": Key("int", "1: one velocity field; 2: solid and fluid phases coupled by "
+                          "drag (paper Eqs. 1-8).", default=1, low=1, high=2),
+            "density": Key("float", "Density of the (solid) phase.", unit="kg/m3",
+                           default=2000.0, low=1.0, high=20000.0),
+            "viscosity": Key("float", "Equivalent Newtonian viscosity of the (solid) phase; "
+                             "default: from [propagation.bingham].", unit="Pa s", optional=True,
+                             low=0.0, low_open=True),
+            "fluid_density": Key("float", "Density of the fluid phase (phases = 2).",
+                                 unit="kg/m3", default=1000.0, low=1.0, high=20000.0),
+            "fluid_viscosity": Key("float", "Viscosity of the fluid phase (phases = 2).",
+                                   unit="Pa s", default=1.0e-3, low=0.0, low_open=True),
+            "solid_fraction": Key("float", "Initial volume fraction of the solid phase.",
+                                  default=1.0, low=0.0, high=1.0),
+            "drag": Key("float", "Drag coefficient K' of m_sf = K'(v_s - v_f).",
+                        unit="Pa s/m2", default=0.0, low=0.0),
+            "surface_tension": Key("float", "Surface tension on the free surface.", unit="N/m",
+                                   default=0.0, low=0.0),
+            "gravity": Key("float", "Gravitational acceleration (downward).", unit="m/s2",
+                           default=9.81, low=0.0, high=30.0),
+            "mesh_size": Key("float", "Element size of the flowing mass (the paper: < 0.2 x "
+                             "wall height).", unit="m", default=0.05, low=0.0, low_open=True),
+            "time_step": Key("float", "Largest time step (capped automatically by "
+                             "move_fraction).", unit="s", default=0.005, low=0.0, low_open=True),
+            "end_time": Key("float", "Simulated time.", unit="s", default=3.0, low=0.0,
+                            low_open=True),
+            "move_fraction": Key("float", "No node moves more than this fraction of its element "
+                                 "size in a step.", default=0.15, low=0.0, low_open=True,
+                                 high=1.0),
+            "remesh": Key("choice", "Remeshing: boundary (re-mesh the current outline, area "
+                          "kept; re-triangulate only when the topology changes), hybrid, "
+                          "retriangulate (alpha shape every time), adapt, none.",
+                          default="boundary",
+                          choices=("boundary", "hybrid", "retriangulate", "adapt", "none")),
+            "volume_correction": Key("bool", "Restore the area by moving free-surface nodes "
+                                     "along their normals (logged).", default=True),
+            "correction_limit": Key("float", "Stop the run when the total volume correction "
+                                    "exceeds this fraction of the area.", default=0.02,
+                                    low=0.0, low_open=True, high=1.0),
+            "solid_depth": Key("float", "Thickness behind each boundary line within which a "
+                               "fluid node counts as inside the solid and is projected back; "
+                               "keep it below half the thinnest obstacle.", unit="m",
+                               default=0.05, low=0.0, low_open=True),
+            "force_window": Key("float", "Width of the moving average for the windowed peak "
+                                "force (so that a remeshing spike is not taken for the peak).",
+                                unit="s", default=0.05, low=0.0),
+            "snapshots": Key("int", "Write a .vtu every so many steps (0: first and last only).",
+                             default=50, low=0),
+        },
+        subsections={"lines": PROP_LINE, "bingham": PROP_BINGHAM},
+    ),
     "structure": Section(
         "The building (third model of the paper): members, materials, supports, the impact "
         "load and the load stepping. The impacted wall is found automatically: the outer faces "
@@ -457,6 +551,8 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
         _check_cross_keys(data, fname, problems)
     if not problems and "structure" in data["case"]["stages"]:
         _check_structure(data, fname, problems)
+    if not problems and "propagation" in data["case"]["stages"]:
+        _check_propagation(data, fname, problems)
     if problems:
         raise CaseError(problems)
     return Case(path, _safe_name(path.stem if path.stem != "case" else path.parent.name), data)
@@ -961,3 +1057,46 @@ def _read_pressure_file(path: Path, fname: str, problems: list[Problem]):
                                 "give the pressure at two heights at least"))
         return None
     return heights, pressures
+
+
+def _check_propagation(data: dict, fname: str, problems: list[Problem]) -> None:
+    prop = data["propagation"]
+    stages = data["case"]["stages"]
+    if prop.get("mass") is None and "slope" not in stages:
+        problems.append(Problem(fname, "propagation.mass", _MISSING,
+                                "no released mass: the slope stage does not run and none is given",
+                                "give propagation.mass = [[x, y], ...] or add the slope stage"))
+    bingham = prop["bingham"]
+    needed = ("viscosity", "friction_angle", "arrival_time", "path_length", "mass_length")
+    if prop.get("viscosity") is None and any(bingham.get(k) is None for k in needed):
+        missing = [k for k in needed if bingham.get(k) is None]
+        problems.append(Problem(fname, "propagation.viscosity", _MISSING,
+                                "no viscosity: neither propagation.viscosity nor a complete "
+                                f"[propagation.bingham] (missing {', '.join(missing)})",
+                                "give propagation.viscosity in Pa s, or the Bingham keys"))
+    lines = prop["lines"]
+    if not lines and "slope" not in stages:
+        problems.append(Problem(fname, "propagation.lines", _MISSING, "no boundary lines",
+                                "add [[propagation.lines]] blocks (ground, walls)"))
+    walls = [i for i, l in enumerate(lines) if l["wall"]]
+    if len(walls) > 1:
+        problems.append(Problem(fname, f"propagation.lines[{walls[1]}].wall", True,
+                                "a second impacted wall", "flag one line as the wall"))
+    for i, line in enumerate(lines):
+        if line["start"] == line["end"]:
+            problems.append(Problem(fname, f"propagation.lines[{i}]", line["start"],
+                                    "has zero length", "give two different end points"))
+        if line["condition"] != "slip" and line["slip"] > 0:
+            problems.append(Problem(fname, f"propagation.lines[{i}].slip", line["slip"],
+                                    "is set on a line whose condition is not slip",
+                                    'set condition = "slip" or remove slip'))
+    mass = prop.get("mass")
+    if mass is not None and lines:
+        poly = Polygon(mass)
+        core = poly.buffer(-1e-4 * math.sqrt(poly.area))  # a mass resting on a line is fine
+        for i, line in enumerate(lines):
+            seg = LineString([line["start"], line["end"]])
+            if seg.intersects(core):
+                problems.append(Problem(fname, f"propagation.lines[{i}]", [line["start"], line["end"]],
+                                        "cuts through the released mass",
+                                        "move the line or the mass so that the mass lies beside it"))

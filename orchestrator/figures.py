@@ -234,9 +234,97 @@ def plot_moment_diagram(case: Case, result: StageResult) -> Path | None:
     return path
 
 
+def _lines(ax, case: Case, result: StageResult) -> None:
+    for line in result.figures.get("boundary_lines") or [
+            (l["start"], l["end"], l["wall"]) for l in case.section("propagation")["lines"]]:
+        (x0, y0), (x1, y1), wall = line
+        ax.plot([x0, x1], [y0, y1], color="orange" if wall else "k", lw=2.5 if wall else 1.2)
+
+
+def plot_force_history(case: Case, result: StageResult) -> Path:
+    """Like the paper's Figures 7 and 10a: impact force on the wall against time."""
+    data = np.genfromtxt(result.folder / "force.csv", delimiter=",", names=True)
+    fig_data = result.figures
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(data["t"], data["force"] / 1e3, lw=0.8, color="C0", label="pressure force")
+    ax.plot(data["t"], data["viscous"] / 1e3, lw=0.8, color="C2", label="viscous part")
+    window = case.section("propagation")["force_window"]
+    if window > 0 and len(data) > 2:
+        dt = np.gradient(data["t"])
+        kernel = max(1, int(round(window / max(np.median(dt), 1e-12))))
+        smooth = np.convolve(data["force"], np.ones(kernel) / kernel, mode="same")
+        ax.plot(data["t"], smooth / 1e3, color="C3", label=f"moving average {window:g} s")
+    if fig_data.get("peak_time") is not None:
+        ax.axvline(fig_data["peak_time"], color="grey", ls=":")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel("impact force [kN per m of width]")
+    peak = fig_data.get("peak_impact_force_windowed") or 0.0
+    ax.set_title(f"{case.name}: peak {peak / 1e3:.3g} kN/m (windowed), residual "
+                 f"{(fig_data.get('residual_force') or 0.0) / 1e3:.3g} kN/m")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    path = result.folder / "force_history.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_pressure_at_peak(case: Case, result: StageResult) -> Path | None:
+    """Like the paper's Figure 10b: pressure along the impacted wall at the peak."""
+    data = np.genfromtxt(result.folder / "pressure_at_peak.csv", delimiter=",", names=True, ndmin=1)
+    if data.size < 2:
+        return None
+    fig, ax = plt.subplots(figsize=(4, 5))
+    ax.fill_betweenx(data["height"], 0, data["pressure"] / 1e3, color="orange", alpha=0.6)
+    ax.plot(data["pressure"] / 1e3, data["height"], color="C1")
+    ax.set_xlabel("pressure [kPa]")
+    ax.set_ylabel("height above the wall base [m]")
+    ax.set_title("pressure on the wall at the peak")
+    ax.grid(alpha=0.3)
+    path = result.folder / "pressure_at_peak.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def plot_flow_snapshots(case: Case, result: StageResult) -> Path | None:
+    """Like the paper's Figure 3: the flowing mass at a few times, over the boundary lines."""
+    import re as _re
+
+    pvd = result.folder / "flow.pvd"
+    if not pvd.is_file():
+        return None
+    entries = _re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvd.read_text())
+    if not entries:
+        return None
+    picks = [entries[int(round(i))] for i in np.linspace(0, len(entries) - 1, min(4, len(entries)))]
+    fig, axes = plt.subplots(1, len(picks), figsize=(3.6 * len(picks), 3.6), sharex=True, sharey=True)
+    axes = np.atleast_1d(axes)
+    for ax, (t, name) in zip(axes, picks):
+        mesh = meshio.read(result.folder / name)
+        tris = np.vstack([c.data for c in mesh.cells if c.type == "triangle"])
+        speed = np.linalg.norm(np.asarray(mesh.point_data["velocity"])[:, :2], axis=1)
+        tri = mtri.Triangulation(mesh.points[:, 0], mesh.points[:, 1], tris)
+        ax.tripcolor(tri, speed, shading="gouraud", cmap="viridis")
+        ax.triplot(tri, color="w", lw=0.2)
+        _lines(ax, case, result)
+        ax.set_title(f"t = {float(t):.2f} s", fontsize=9)
+        ax.set_aspect("equal")
+    fig.suptitle(f"{case.name}: flow (colour: speed)", fontsize=10)
+    path = result.folder / "flow_snapshots.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
 PLOTTERS = {
     "seepage": {"head_map": plot_seepage},
     "slope": {"mechanism": plot_slope_mechanism},
+    "propagation": {"force_history": plot_force_history, "pressure_at_peak": plot_pressure_at_peak,
+                    "snapshots": plot_flow_snapshots},
     "structure": {"capacity_curve": plot_capacity_curve, "plastic_zones": plot_plastic_zones,
                   "section_forces": plot_section_forces, "moment_diagram": plot_moment_diagram},
 }

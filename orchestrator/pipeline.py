@@ -14,10 +14,11 @@ from typing import Callable, Sequence
 from . import __version__, figures
 from .case import Case
 from .freefem import FreeFemError
-from .stages import seepage, slope, structure
+from .stages import propagation, seepage, slope, structure
 from .stages.base import StageResult
 
-STAGE_MODULES = {"seepage": seepage, "slope": slope, "structure": structure}
+STAGE_MODULES = {"seepage": seepage, "slope": slope, "propagation": propagation,
+                 "structure": structure}
 
 
 class StageFailed(RuntimeError):

@@ -11,7 +11,12 @@ from orchestrator.pipeline import run_case
 
 from conftest import CASES
 
-REFERENCE_CASES = sorted(p.parent.name for p in CASES.glob("*/reference.json"))
+def _param(path):
+    slow = json.loads(path.read_text()).get("slow", False)
+    return pytest.param(path.parent.name, marks=[pytest.mark.slow] if slow else [])
+
+
+REFERENCE_CASES = [_param(p) for p in sorted(CASES.glob("*/reference.json"))]
 
 
 @pytest.mark.parametrize("name", REFERENCE_CASES)

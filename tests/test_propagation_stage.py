@@ -1,0 +1,49 @@
+"""Stage "propagation" through the case file: the 65 deg flume (paper Sect. 3)."""
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from orchestrator.case import CaseError, load_case
+from orchestrator.stages import propagation
+
+from conftest import CASES
+
+
+def hydrostatic_deposit(angle_deg: float, runout: float, area: float, rho: float) -> float:
+    """Force [N/m] of the mass at rest with a level surface in the corner of incline, runout and
+    wall: R d + d^2 / (2 tan a) = A, F = rho g d^2 / 2."""
+    a2 = 0.5 / math.tan(math.radians(angle_deg))
+    d = (-runout + math.sqrt(runout**2 + 4 * a2 * area)) / (2 * a2)
+    return rho * 9.81 * d * d / 2
+
+
+def test_flume_65_hits_the_wall_and_settles_near_hydrostatic(tmp_path):
+    case = load_case(CASES / "flume-65" / "case.toml")
+    result = propagation.run(case, tmp_path / "propagation")
+    fig = result.figures
+    assert fig["checks"]["ok"], (fig["checks"], fig.get("stop_reason"))
+    # Eq. 11 with the case's numbers, by hand: p tan(41 deg) / (1.8 / 0.3) + 1.
+    p = case.section("propagation")["bingham"]["mean_pressure"]
+    assert fig["equivalent_viscosity"] == pytest.approx(p * math.tan(math.radians(41)) / 6 + 1)
+    assert abs(fig["mass_error"]) < 0.01 and fig["nodes_inside_max"] == 0
+    assert 0.5 < fig["arrival_time"] < 2.0 and fig["peak_time"] >= fig["arrival_time"]
+    hydro = hydrostatic_deposit(65.0, 0.3, fig["released_area"], 1379.0)
+    assert fig["residual_force"] == pytest.approx(hydro, rel=0.15)
+    assert fig["peak_impact_force_windowed"] > 3 * fig["residual_force"]
+
+
+def test_propagation_input_is_checked(tmp_path):
+    text = (CASES / "flume-65" / "case.toml").read_text()
+    bad = text.replace("arrival_time = 1.0             # s\n", "")
+    path = tmp_path / "case.toml"
+    path.write_text(bad)
+    with pytest.raises(CaseError) as info:
+        load_case(path)
+    assert "missing arrival_time" in str(info.value)
+    path.write_text(text.replace("condition = \"frictional\"\nwall = true",
+                                 "condition = \"frictional\"\nwall = true\nslip = 5.0"))
+    with pytest.raises(CaseError) as info:
+        load_case(path)
+    assert "not slip" in str(info.value)
