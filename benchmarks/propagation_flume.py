@@ -40,7 +40,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from orchestrator.freefem import FreeFemError  # noqa: E402
 from orchestrator.rheology import design_shear_rate, equivalent_viscosity  # noqa: E402
-from propagation_fixtures import FRICTIONAL, FRICTIONLESS, flume, read_csv, run_propagation  # noqa: E402
+from propagation_fixtures import (FRICTIONAL, FRICTIONLESS, flume, hydrostatic_deposit,  # noqa: E402
+                                  read_csv, run_propagation)
 
 RHO, ETA_B, PHI, COH, G = 1379.0, 1.0, 41.0, 0.0, 9.81
 PATH, MASS_LEN, MASS_H = 1.80, 0.3, 0.1
@@ -58,14 +59,6 @@ def calibrated_slip(angle: float, arrival_time: float = T_ARRIVAL) -> float:
     the design velocity 1.80 m / t_arrival (the bed analogue of Eq. 11)."""
     pb = RHO * G * math.cos(math.radians(angle)) * MASS_H
     return (pb * math.tan(math.radians(PHI)) + COH) / (PATH / arrival_time)
-
-
-def hydrostatic_deposit(angle: float, runout: float, area: float) -> float:
-    """Force [N/m] of the mass at rest with a level surface in the corner of incline, runout and
-    vertical wall: R d + d^2 / (2 tan a) = A, F = rho g d^2 / 2 (no spill over the wall)."""
-    a2 = 0.5 / math.tan(math.radians(angle))
-    d = (-runout + math.sqrt(runout**2 + 4 * a2 * area)) / (2 * a2)
-    return RHO * G * d * d / 2
 
 
 def flume_case(angle: float, h: float = 0.03, dt: float = 0.005, t_end: float = 3.0,

@@ -16,6 +16,13 @@ from .case import Case  # noqa: E402
 from .stages.base import StageResult  # noqa: E402
 
 
+def _save(fig, path: Path, dpi: int = 120) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
+    return path
+
+
 def _triangulation(vtu: Path) -> tuple[mtri.Triangulation, dict[str, np.ndarray]]:
     mesh = meshio.read(vtu)
     tris = np.vstack([c.data for c in mesh.cells if c.type == "triangle"])
@@ -52,11 +59,7 @@ def plot_seepage(case: Case, result: StageResult) -> Path:
     q = max(fig_data.get("discharge_in") or 0.0, fig_data.get("discharge_out") or 0.0)
     ax.set_title(f"{case.name}: steady seepage, discharge {q:.3g} m$^2$/s per m")
     ax.legend(loc="lower left", fontsize=8)
-    path = result.folder / "seepage.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "seepage.png")
 
 
 def _cell_triangulation(vtu: Path):
@@ -108,11 +111,7 @@ def plot_slope_mechanism(case: Case, result: StageResult) -> Path | None:
                  f"{number('critical_water_depth_converged')} m")
     ax.set_title(f"{case.name}: failure mechanism, {title}")
     ax.legend(loc="lower left", fontsize=8)
-    path = result.folder / "mechanism.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "mechanism.png")
 
 
 def plot_capacity_curve(case: Case, result: StageResult) -> Path:
@@ -135,11 +134,7 @@ def plot_capacity_curve(case: Case, result: StageResult) -> Path:
     ax.set_title(f"{case.name}: {fig_data.get('damage_state', '')}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8, loc="lower right")
-    path = result.folder / "capacity_curve.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "capacity_curve.png")
 
 
 def plot_plastic_zones(case: Case, result: StageResult) -> Path | None:
@@ -162,11 +157,7 @@ def plot_plastic_zones(case: Case, result: StageResult) -> Path | None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"{case.name}: plastic zones at the peak, deformation x {scale:.3g}")
-    path = result.folder / "plastic_zones.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "plastic_zones.png")
 
 
 def plot_section_forces(case: Case, result: StageResult) -> Path | None:
@@ -191,11 +182,7 @@ def plot_section_forces(case: Case, result: StageResult) -> Path | None:
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle(f"{case.name}: section forces along the load history")
-    path = result.folder / "section_forces.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "section_forces.png")
 
 
 def plot_moment_diagram(case: Case, result: StageResult) -> Path | None:
@@ -227,11 +214,7 @@ def plot_moment_diagram(case: Case, result: StageResult) -> Path | None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title(f"{case.name}: bending moment at the peak impact force")
-    path = result.folder / "moment_diagram.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "moment_diagram.png")
 
 
 def _lines(ax, case: Case, result: StageResult) -> None:
@@ -263,11 +246,7 @@ def plot_force_history(case: Case, result: StageResult) -> Path:
                  f"{(fig_data.get('residual_force') or 0.0) / 1e3:.3g} kN/m")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    path = result.folder / "force_history.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "force_history.png")
 
 
 def plot_pressure_at_peak(case: Case, result: StageResult) -> Path | None:
@@ -282,11 +261,7 @@ def plot_pressure_at_peak(case: Case, result: StageResult) -> Path | None:
     ax.set_ylabel("height above the wall base [m]")
     ax.set_title("pressure on the wall at the peak")
     ax.grid(alpha=0.3)
-    path = result.folder / "pressure_at_peak.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "pressure_at_peak.png")
 
 
 def plot_flow_snapshots(case: Case, result: StageResult) -> Path | None:
@@ -313,11 +288,7 @@ def plot_flow_snapshots(case: Case, result: StageResult) -> Path | None:
         ax.set_title(f"t = {float(t):.2f} s", fontsize=9)
         ax.set_aspect("equal")
     fig.suptitle(f"{case.name}: flow (colour: speed)", fontsize=10)
-    path = result.folder / "flow_snapshots.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, result.folder / "flow_snapshots.png", dpi=110)
 
 
 PLOTTERS = {
@@ -363,8 +334,4 @@ def plot_study(out: Path, runs, errors: dict, best=None) -> Path:
     ax.set_title("speed against accuracy (Pareto front per figure)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
-    path = Path(out) / "study.png"
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, Path(out) / "study.png")

@@ -123,6 +123,15 @@ def film_on_incline(alpha_deg=30.0, depth=0.05, length=1.0, h=0.005, mu=10.0, rh
     return p
 
 
+def hydrostatic_deposit(angle: float, runout: float, area: float, rho: float = 1379.0) -> float:
+    """Force [N/m] of a mass of ``area`` [m2] at rest with a level surface in the corner of an
+    incline at ``angle`` [deg], a runout of length ``runout`` [m] and a vertical wall:
+    R d + d^2 / (2 tan a) = A, F = rho g d^2 / 2 (no spill over the wall)."""
+    a2 = 0.5 / math.tan(math.radians(angle))
+    d = (-runout + math.sqrt(runout**2 + 4 * a2 * area)) / (2 * a2)
+    return rho * 9.81 * d * d / 2
+
+
 def flume(angle_deg=45.0, travel=1.8, box_length=0.3, box_height=0.1, runout=0.3,
           wall_height=0.3, wall_thickness=0.1, h=0.02, mu=100.0, rho=1379.0, t_end=3.0,
           dt=0.01, bed=FRICTIONAL, runout_bed=FRICTIONAL, wall=FRICTIONAL, bed_slip=0.0,

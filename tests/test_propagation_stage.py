@@ -9,14 +9,7 @@ from orchestrator.case import CaseError, load_case
 from orchestrator.stages import propagation
 
 from conftest import CASES
-
-
-def hydrostatic_deposit(angle_deg: float, runout: float, area: float, rho: float) -> float:
-    """Force [N/m] of the mass at rest with a level surface in the corner of incline, runout and
-    wall: R d + d^2 / (2 tan a) = A, F = rho g d^2 / 2."""
-    a2 = 0.5 / math.tan(math.radians(angle_deg))
-    d = (-runout + math.sqrt(runout**2 + 4 * a2 * area)) / (2 * a2)
-    return rho * 9.81 * d * d / 2
+from propagation_fixtures import hydrostatic_deposit
 
 
 def test_flume_65_hits_the_wall_and_settles_near_hydrostatic(tmp_path):
