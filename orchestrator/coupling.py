@@ -16,6 +16,7 @@ that puts the uphill face's base at ``building_origin``. Flow goes in +x.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
@@ -126,3 +127,13 @@ def impact_table(heights: Sequence[float], pressures: Sequence[float]) -> float:
     """Force per metre of width [N/m] of a wall pressure table (trapezoidal, as the structure
     solver integrates it linearly between the points)."""
     return float(np.trapezoid(np.asarray(pressures, float), np.asarray(heights, float)))
+
+
+def wall_pressure_at_peak(folder, peak_force: float) -> tuple[list[float], list[float], float]:
+    """The propagation stage's pressure along the impacted wall at the peak (heights above the
+    wall's base [m], pressures [Pa], from pressure_at_peak.csv) and the peak force [N/m] the
+    structure is to be loaded to."""
+    data = np.genfromtxt(Path(folder) / "pressure_at_peak.csv", delimiter=",", names=True, ndmin=1)
+    heights = [float(h) for h in np.atleast_1d(data["height"])]
+    pressures = [max(0.0, float(p)) for p in np.atleast_1d(data["pressure"])]
+    return heights, pressures, float(peak_force)

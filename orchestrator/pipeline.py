@@ -11,7 +11,7 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import __version__, figures
+from . import __version__, coupling, figures
 from .case import Case
 from .freefem import FreeFemError
 from .stages import propagation, seepage, slope, structure
@@ -31,6 +31,16 @@ class StageFailed(RuntimeError):
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def _hand_over(stage: str, results: dict[str, StageResult]) -> dict:
+    """Inputs a stage takes from the stages run before it in this case (coupling.py)."""
+    if stage == "structure" and "propagation" in results:
+        prop = results["propagation"]
+        heights, pressures, peak = coupling.wall_pressure_at_peak(
+            prop.folder, prop.figures["peak_impact_force_windowed"])
+        return {"load": structure.ImpactLoad(heights, pressures, peak)}
+    return {}
 
 
 def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
@@ -57,6 +67,7 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
         summary["updated"] = _now()
         summary_path.write_text(json.dumps(summary, indent=2))
 
+    results: dict[str, StageResult] = {}
     for stage in stages:
         folder = run_dir / stage
         echo(f"[{stage}] running in {folder}")
@@ -66,7 +77,8 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
             echo(f"[{_stage}] {done}/{total} {text}")
 
         try:
-            result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress)
+            result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress,
+                                                           **_hand_over(stage, results))
         except FreeFemError as exc:
             summary["stages"][stage] = {"status": "failed", "error": str(exc),
                                         "timings": {"total": time.monotonic() - t0}}
@@ -82,6 +94,7 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
             result.files.update(pictures)
             result.timings["figures"] = time.monotonic() - t_fig
         result.timings["total"] = time.monotonic() - t0
+        results[stage] = result
         entry = {"status": "done", **result.to_json()}
         summary["stages"][stage] = entry
         summary["warnings"] += [f"{stage}: {w}" for w in result.warnings]
