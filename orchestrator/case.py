@@ -227,10 +227,10 @@ SCHEMA: dict[str, Section] = {
             "description": Key("str", "Where the case's numbers come from.", default=""),
             "stages": Key("list_str", "Stages to compute, in pipeline order.", default=["seepage"],
                           choices=STAGES),
-            "extends": Key("str", "Path (relative to this file) of a case this one starts from: "
-                           "its sections are taken, then this file's keys replace theirs (a list "
-                           "of tables such as [[structure.materials]] is replaced whole).",
-                           optional=True),
+            "extends": Key("str", "Path (relative to this file) of a case this one starts from, "
+                           "or a list of paths merged in order: their sections are taken, then "
+                           "this file's keys replace theirs (a list of tables such as "
+                           "[[structure.materials]] is replaced whole).", optional=True),
         },
     ),
     "slope": Section(
@@ -326,6 +326,13 @@ SCHEMA: dict[str, Section] = {
         {
             "mass": Key("polygon", "The released mass; from the slope stage when it runs.",
                         unit="m", optional=True),
+            "building_x": Key("float", "Coupled runs: abscissa of the building's uphill face in "
+                              "the slope model's frame; its base is set on the ground there.",
+                              unit="m", optional=True),
+            "profile": Key("points", "Coupled runs: ground points [[x, y], ...] beyond the slope "
+                           "model's right end, down to the building.", unit="m", default=[]),
+            "runout_length": Key("float", "Coupled runs: length of the runout plane downhill of "
+                                 "the building.", unit="m", default=10.0, low=0.0, low_open=True),
             "phases": Key("int", "1: one velocity field; 2: solid and fluid phases coupled by "
                           "drag (paper Eqs. 1-8).", default=1, low=1, high=2),
             "density": Key("float", "Density of the (solid) phase.", unit="kg/m3",
@@ -586,21 +593,24 @@ def _read_with_base(path: Path, chain: list[Path]) -> dict:
     extends = raw.get("case", {}).get("extends") if isinstance(raw.get("case"), dict) else None
     if extends is None:
         return raw
-    if not isinstance(extends, str):
-        raise CaseError([Problem(str(path), "case.extends", extends, "must be a path in quotes",
-                                 'write e.g. extends = "../base/case.toml"')])
-    base_path = (path.parent / extends).resolve()
-    if base_path.is_dir():
-        base_path = base_path / "case.toml"
-    if not base_path.is_file():
-        raise CaseError([Problem(str(path), "case.extends", extends, "names no case file",
-                                 "give the path of the base case relative to this file")])
-    if base_path in chain or base_path == path.resolve():
-        raise CaseError([Problem(str(path), "case.extends", extends, "extends itself in a loop",
-                                 "break the chain of extends")])
-    base = _read_with_base(base_path, chain + [path.resolve()])
+    names = [extends] if isinstance(extends, str) else extends
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        raise CaseError([Problem(str(path), "case.extends", extends, "must be a path in quotes "
+                                 "or a list of them", 'write e.g. extends = "../base/case.toml"')])
+    merged: dict = {}
+    for name in names:
+        base_path = (path.parent / name).resolve()
+        if base_path.is_dir():
+            base_path = base_path / "case.toml"
+        if not base_path.is_file():
+            raise CaseError([Problem(str(path), "case.extends", name, "names no case file",
+                                     "give the path of the base case relative to this file")])
+        if base_path in chain or base_path == path.resolve():
+            raise CaseError([Problem(str(path), "case.extends", name, "extends itself in a loop",
+                                     "break the chain of extends")])
+        merged = _merge(merged, _read_with_base(base_path, chain + [path.resolve()]))
     raw["case"] = {k: v for k, v in raw["case"].items() if k != "extends"}
-    merged = _merge(base, raw)
+    merged = _merge(merged, raw)
     merged["case"].pop("extends", None)
     return merged
 
@@ -724,6 +734,15 @@ def _check_value(value: Any, spec: Key, fname: str, path: str, problems: list[Pr
         return list(value)
     if kind == "polygon":
         return _check_polygon(value, bad)
+    if kind == "points":
+        if not isinstance(value, list) or not all(
+                isinstance(p, list) and len(p) == 2
+                and all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in p) for p in value):
+            return bad("must be a list of [x, y] points in m", "write e.g. [[60, 12], [90, 6]]")
+        points = [[float(x), float(y)] for x, y in value]
+        if any(b[0] <= a[0] for a, b in zip(points, points[1:])):
+            return bad("must run left to right (x increasing)", "sort the points by x")
+        return points
     if kind == "list_float":
         if (not isinstance(value, list) or not value
                 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
@@ -1066,6 +1085,16 @@ def _check_propagation(data: dict, fname: str, problems: list[Problem]) -> None:
         problems.append(Problem(fname, "propagation.mass", _MISSING,
                                 "no released mass: the slope stage does not run and none is given",
                                 "give propagation.mass = [[x, y], ...] or add the slope stage"))
+    if "slope" in stages:
+        if prop.get("building_x") is None:
+            problems.append(Problem(fname, "propagation.building_x", _MISSING,
+                                    "the mass comes from the slope stage but the building's "
+                                    "position is not given",
+                                    "give propagation.building_x, the abscissa of its uphill face"))
+        if not data["structure"]["members"]:
+            problems.append(Problem(fname, "structure.members", _MISSING,
+                                    "the flow needs the building's outline", "describe the "
+                                    "building with [[structure.members]]"))
     bingham = prop["bingham"]
     needed = ("viscosity", "friction_angle", "arrival_time", "path_length", "mass_length")
     if prop.get("viscosity") is None and any(bingham.get(k) is None for k in needed):

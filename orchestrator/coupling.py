@@ -57,6 +57,20 @@ def _cut(line: LineString, a: float, b: float) -> list[tuple[float, float]]:
     return pts
 
 
+def _merge_inline(points: list) -> list:
+    """Drop the points that lie on the straight line through their neighbours (the paper's
+    Sect. 5.1 step 4, here for the boundary lines): one line per straight stretch, so that the
+    impacted wall is one line."""
+    out = [points[0]]
+    for k in range(1, len(points) - 1):
+        a, b, c = np.asarray(out[-1]), np.asarray(points[k]), np.asarray(points[k + 1])
+        u, v = b - a, c - b
+        if abs(u[0] * v[1] - u[1] * v[0]) > 1e-9 * np.linalg.norm(u) * np.linalg.norm(v) or u @ v < 0:
+            out.append(points[k])
+    out.append(points[-1])
+    return out
+
+
 def building_hull_path(members: Sequence[Coordinates], origin: tuple[float, float]
                        ) -> tuple[list[tuple[float, float]], int, int]:
     """The building's outline in the scene, clockwise from the base of the uphill face to the
@@ -71,7 +85,7 @@ def building_hull_path(members: Sequence[Coordinates], origin: tuple[float, floa
     start = min((i for i, p in enumerate(ring) if abs(p[1] - base) < 1e-9), key=lambda i: ring[i][0])
     ring = ring[start:] + ring[:start]
     end = max((i for i, p in enumerate(ring) if abs(p[1] - base) < 1e-9), key=lambda i: ring[i][0])
-    path = ring[: end + 1]
+    path = _merge_inline(ring[: end + 1])
     wall_end = 1
     while wall_end < len(path) and abs(path[wall_end][0] - path[0][0]) < 1e-9:
         wall_end += 1
@@ -79,24 +93,31 @@ def building_hull_path(members: Sequence[Coordinates], origin: tuple[float, floa
 
 
 def scene_boundary(ground: LineString, failure_surface: LineString, profile: Coordinates,
-                   members: Sequence[Coordinates], building_origin: tuple[float, float],
-                   runout_length: float, frictionless_roof: bool = True) -> list[BoundaryLine]:
-    """Boundary lines of the propagation model (Figure 3) from the stage-1 ground surface
-    (left to right), the failure surface of the triggered mass, the user's profile from the
-    slope model's right end to the building, and the building's members."""
+                   members: Sequence[Coordinates], building_x: float, runout_length: float,
+                   frictionless_roof: bool = True) -> tuple[list[BoundaryLine], tuple[float, float]]:
+    """Boundary lines of the propagation model (Figure 3) and the building's origin in the scene.
+
+    The ground path runs over the stage-1 ground surface (left to right) with the failure
+    surface of the triggered mass in place of the ground under it, then along the user's profile
+    (points beyond the slope model's right end); it stops at ``building_x``, the abscissa of the
+    building's uphill face, whose base is put on the path there. Then the building's hull and a
+    runout plane of ``runout_length`` follow."""
     fs = list(failure_surface.coords)
     if fs[0][0] > fs[-1][0]:
         fs = fs[::-1]
     head = ground.project(Point(fs[0]))
     toe = ground.project(Point(fs[-1]))
     points = _cut(ground, 0.0, head)[:-1] + fs + _cut(ground, toe, ground.length)[1:]
-    profile = [tuple(map(float, p)) for p in profile]
-    if profile and np.hypot(profile[0][0] - points[-1][0], profile[0][1] - points[-1][1]) < 1e-9:
-        profile = profile[1:]
-    points += profile
-    hull, wall_first, wall_last = building_hull_path(members, building_origin)
-    if np.hypot(hull[0][0] - points[-1][0], hull[0][1] - points[-1][1]) > 1e-9:
-        points.append(hull[0])
+    points += [tuple(map(float, p)) for p in profile if p[0] > points[-1][0] + 1e-9]
+    path = LineString(points)
+    if not points[0][0] < building_x < points[-1][0]:
+        raise ValueError(f"the building at x = {building_x:g} m is not on the ground path "
+                         f"({points[0][0]:g} to {points[-1][0]:g} m): extend propagation.profile")
+    cut = path.intersection(LineString([(building_x, path.bounds[1] - 1), (building_x, path.bounds[3] + 1)]))
+    cut_pts = [cut] if cut.geom_type == "Point" else list(getattr(cut, "geoms", []))
+    origin = (building_x, float(min(p.y for p in cut_pts)))
+    points = _merge_inline([p for p in points if p[0] < building_x - 1e-9] + [origin])
+    hull, wall_first, wall_last = building_hull_path(members, origin)
     offset = len(points) - 1
     points += hull[1:]
     roof_y = max(p[1] for p in hull)
@@ -109,7 +130,7 @@ def scene_boundary(ground: LineString, failure_surface: LineString, profile: Coo
         on_roof = abs(p[1] - roof_y) < 1e-9 and abs(q[1] - roof_y) < 1e-9
         lines.append(BoundaryLine(p[0], p[1], q[0], q[1],
                                   frictional=not (frictionless_roof and on_roof), wall=on_wall))
-    return lines
+    return lines, origin
 
 
 def line_params(lines: Sequence[BoundaryLine]) -> dict[str, list]:
@@ -137,3 +158,19 @@ def wall_pressure_at_peak(folder, peak_force: float) -> tuple[list[float], list[
     heights = [float(h) for h in np.atleast_1d(data["height"])]
     pressures = [max(0.0, float(p)) for p in np.atleast_1d(data["pressure"])]
     return heights, pressures, float(peak_force)
+
+
+def initial_mass(polygon: Coordinates, mesh_size: float) -> tuple[list[list[float]], float]:
+    """The triggered polygon as the propagation stage's released mass: vertices closer than a
+    tenth of the flow mesh size merged (a clipped hull can hold near-duplicates, which the
+    mesher refuses). Returns the vertices (not closed) and the relative area change."""
+    poly = Polygon(polygon)
+    # Opening (shrink then grow by a quarter element) cuts the wedge tips of the clipped hull,
+    # which would otherwise be meshed into slivers; mitred joins keep the other corners sharp.
+    r = 0.25 * mesh_size
+    opened = poly.buffer(-r, join_style="mitre").buffer(r, join_style="mitre")
+    if opened.geom_type != "Polygon" or opened.is_empty:
+        opened = poly
+    clean = opened.simplify(0.1 * mesh_size, preserve_topology=True)
+    coords = [[float(x), float(y)] for x, y in list(orient(clean, sign=1.0).exterior.coords)[:-1]]
+    return coords, float(clean.area / poly.area - 1.0)

@@ -11,8 +11,10 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-from . import __version__, coupling, figures
-from .case import Case
+from shapely.geometry import LineString
+
+from . import __version__, coupling, figures, geometry
+from .case import Case, slope_outline
 from .freefem import FreeFemError
 from .stages import propagation, seepage, slope, structure
 from .stages.base import StageResult
@@ -33,8 +35,30 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
 
-def _hand_over(stage: str, results: dict[str, StageResult]) -> dict:
+class HandOverError(RuntimeError):
+    pass
+
+
+def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = None) -> dict:
     """Inputs a stage takes from the stages run before it in this case (coupling.py)."""
+    if stage == "propagation" and "slope" in results and case is not None:
+        fig = results["slope"].figures
+        if not fig.get("triggered_polygon"):
+            raise HandOverError("the slope stage found no triggered mass: nothing to propagate")
+        failure = max((LineString(p) for p in fig["failure_surface"]), key=lambda g: g.length)
+        ground = geometry.ground_surface(slope_outline(case.data))
+        prop = case.section("propagation")
+        members = [m["polygon"] for m in case.section("structure")["members"]]
+        try:
+            lines, _ = coupling.scene_boundary(ground, failure, prop["profile"], members,
+                                               prop["building_x"], prop["runout_length"])
+        except ValueError as exc:
+            raise HandOverError(str(exc)) from None
+        mass, change = coupling.initial_mass(fig["triggered_polygon"], prop["mesh_size"])
+        if abs(change) > 0.01:
+            raise HandOverError(f"cleaning the triggered polygon changed its area by "
+                                f"{100 * change:.2g} %: refine propagation.mesh_size")
+        return {"mass": mass, "lines": lines}
     if stage == "structure" and "propagation" in results:
         prop = results["propagation"]
         heights, pressures, peak = coupling.wall_pressure_at_peak(
@@ -67,7 +91,10 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
         summary["updated"] = _now()
         summary_path.write_text(json.dumps(summary, indent=2))
 
-    results: dict[str, StageResult] = {}
+    # Stages not run now but finished before in this run folder can feed the ones that run.
+    results: dict[str, StageResult] = {
+        name: StageResult(name, Path(entry["folder"]), entry.get("figures", {}))
+        for name, entry in summary["stages"].items() if entry.get("status") == "done"}
     for stage in stages:
         folder = run_dir / stage
         echo(f"[{stage}] running in {folder}")
@@ -78,8 +105,8 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
 
         try:
             result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress,
-                                                           **_hand_over(stage, results))
-        except FreeFemError as exc:
+                                                           **_hand_over(stage, results, case))
+        except (FreeFemError, HandOverError) as exc:
             summary["stages"][stage] = {"status": "failed", "error": str(exc),
                                         "timings": {"total": time.monotonic() - t0}}
             save()

@@ -13,8 +13,10 @@ MEMBERS = [[[0, 0], [6, 0], [6, 0.3], [0, 0.3]], [[0, 0.3], [0.25, 0.3], [0.25, 
 
 
 def scene():
-    return coupling.scene_boundary(GROUND, FAILURE, [(60, 12), (90, 6)], MEMBERS, (100.0, 6.0),
-                                   runout_length=20.0)
+    lines, origin = coupling.scene_boundary(GROUND, FAILURE, [(60, 12), (90, 6), (130, 6)],
+                                            MEMBERS, 100.0, runout_length=20.0)
+    assert origin == pytest.approx((100.0, 6.0))
+    return lines
 
 
 def test_boundary_is_one_chain_with_the_fluid_on_the_left():
@@ -58,3 +60,17 @@ def test_impact_table_force_is_the_trapezoid_integral():
     heights = [0.0, 0.5, 1.0, 1.5, 2.0, 2.5, 3.0]
     pressures = [80e3, 75e3, 65e3, 50e3, 35e3, 18e3, 0.0]
     assert coupling.impact_table(heights, pressures) == pytest.approx(141.5e3)
+
+
+def test_a_building_on_the_slope_model_cuts_the_ground_there():
+    lines, origin = coupling.scene_boundary(GROUND, FAILURE, [], MEMBERS, 45.0, runout_length=5.0)
+    assert origin == pytest.approx((45.0, 12.0))
+    assert max(l.x1 for l in lines if not l.wall and l.y1 <= 12.0 and l.x1 <= 45.0) <= 45.0
+    with pytest.raises(ValueError, match="extend propagation.profile"):
+        coupling.scene_boundary(GROUND, FAILURE, [], MEMBERS, 70.0, runout_length=5.0)
+
+
+def test_initial_mass_keeps_the_area_and_drops_near_duplicates():
+    square = [[0, 0], [2, 0], [2, 1e-9], [2, 1], [0, 1]]
+    coords, change = coupling.initial_mass(square, mesh_size=0.2)
+    assert len(coords) == 4 and abs(change) < 1e-6
