@@ -59,6 +59,15 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
             raise HandOverError(f"cleaning the triggered polygon changed its area by "
                                 f"{100 * change:.2g} %: refine propagation.mesh_size")
         return {"mass": mass, "lines": lines}
+    if stage == "propagation" and case is not None and "slope" not in results \
+            and case.section("propagation").get("mass") is None:
+        raise HandOverError("the released mass comes from the slope stage, which has not run in "
+                            "this run folder: run it too (--stages slope propagation) or give "
+                            "propagation.mass")
+    if stage == "structure" and case is not None and "propagation" not in results \
+            and case.section("structure")["load"].get("pressure") is None:
+        raise HandOverError("the impact load comes from the propagation stage, which has not run "
+                            "in this run folder: run it too or give structure.load.pressure")
     if stage == "structure" and "propagation" in results:
         prop = results["propagation"]
         heights, pressures, peak = coupling.wall_pressure_at_peak(

@@ -82,3 +82,14 @@ def test_set_override_changes_the_run(demo_case_dir, tmp_path):
     assert proc.returncode == 0, proc.stderr
     result = json.loads((out / "demo" / "seepage" / "result.json").read_text())
     assert result["table_left"] == 20.0  # 22 m surface - 2 m
+
+
+def test_a_stage_whose_input_stage_never_ran_says_so(tmp_path):
+    case = tmp_path / "case.toml"
+    case.write_text((Path(__file__).resolve().parent.parent / "cases" / "flume-65-wall" /
+                     "case.toml").read_text().replace('extends = "../flume-65/case.toml"',
+                                                     'extends = "%s"' % (Path(__file__).resolve()
+                                                     .parent.parent / "cases" / "flume-65" / "case.toml")))
+    proc = slidepm("run", str(case), "--out", str(tmp_path / "runs"), "--stages", "structure")
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr
+    assert "comes from the propagation stage" in proc.stderr
