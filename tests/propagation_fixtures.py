@@ -123,6 +123,20 @@ def film_on_incline(alpha_deg=30.0, depth=0.05, length=1.0, h=0.005, mu=10.0, rh
     return p
 
 
+def film_in_slope_frame(folder: Path, alpha_deg: float):
+    """Final nodes of a film run in the incline's frame: along-slope and depth coordinates s, d
+    [m] and velocity components u (along the slope), un (normal) [m/s]."""
+    import numpy as np
+
+    nodes = read_csv(Path(folder) / "nodes_final.csv")
+    x, y = np.array(nodes["x"]), np.array(nodes["y"])
+    vx, vy = np.array(nodes["vx"]), np.array(nodes["vy"])
+    a = math.radians(alpha_deg)
+    t = np.array([math.cos(a), -math.sin(a)])
+    n = np.array([math.sin(a), math.cos(a)])
+    return (x * t[0] + y * t[1], x * n[0] + y * n[1], vx * t[0] + vy * t[1], vx * n[0] + vy * n[1])
+
+
 def hydrostatic_deposit(angle: float, runout: float, area: float, rho: float = 1379.0) -> float:
     """Force [N/m] of a mass of ``area`` [m2] at rest with a level surface in the corner of an
     incline at ``angle`` [deg], a runout of length ``runout`` [m] and a vertical wall:

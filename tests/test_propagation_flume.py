@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from propagation_fixtures import (FreeFemError, film_on_incline, read_csv, run_propagation,
+from propagation_fixtures import (FreeFemError, film_in_slope_frame, film_on_incline, read_csv,
+                                  run_propagation,
                                   settling_box)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
@@ -29,14 +30,8 @@ def test_navier_slip_film_matches_the_slip_profile(tmp_path):
     folder = tmp_path / "slipfilm"
     res = run_propagation(folder, film_on_incline(alpha_deg=alpha, depth=depth, mu=mu, rho=rho,
                                                   slip=beta))
-    nodes = read_csv(folder / "nodes_final.csv")
-    x, y = np.array(nodes["x"]), np.array(nodes["y"])
-    vx, vy = np.array(nodes["vx"]), np.array(nodes["vy"])
+    s, d, u, un = film_in_slope_frame(folder, alpha)
     a = math.radians(alpha)
-    t = np.array([math.cos(a), -math.sin(a)])
-    n = np.array([math.sin(a), math.cos(a)])
-    s, d = x * t[0] + y * t[1], x * n[0] + y * n[1]
-    u, un = vx * t[0] + vy * t[1], vx * n[0] + vy * n[1]
     nu = mu / rho
     ub = rho * G * math.sin(a) * depth / beta
     us = ub + G * math.sin(a) * depth**2 / (2 * nu)

@@ -9,7 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from propagation_fixtures import (film_on_incline, flume, read_csv, run_propagation,
+from propagation_fixtures import (film_in_slope_frame, film_on_incline, flume, read_csv,
+                                  run_propagation,
                                   settling_box)
 
 G = 9.81
@@ -42,14 +43,8 @@ def test_film_on_incline_surface_velocity_within_5_percent(tmp_path):
     folder = tmp_path / "film"
     res = run_propagation(folder, film_on_incline(alpha_deg=alpha, depth=depth, mu=mu, rho=rho))
     assert res["steady"]
-    nodes = read_csv(folder / "nodes_final.csv")
-    x, y = np.array(nodes["x"]), np.array(nodes["y"])
-    vx, vy = np.array(nodes["vx"]), np.array(nodes["vy"])
+    s, d, u, _ = film_in_slope_frame(folder, alpha)
     a = math.radians(alpha)
-    t = np.array([math.cos(a), -math.sin(a)])
-    n = np.array([math.sin(a), math.cos(a)])
-    s, d = x * t[0] + y * t[1], x * n[0] + y * n[1]
-    u = vx * t[0] + vy * t[1]
     nu = mu / rho
     us = G * math.sin(a) * depth**2 / (2 * nu)
     centre = np.abs(s) < 0.1
