@@ -48,9 +48,9 @@ def viscosity(case: Case, mass: list) -> tuple[float, dict]:
                                       "mean_pressure": cal.mean_pressure}
 
 
-def propagation_params(case: Case, mass: list, lines: list[BoundaryLine]) -> dict:
+def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: float) -> dict:
+    """The parameters propagation.edp reads; ``mu`` is the (solid) phase's viscosity [Pa s]."""
     prop = case.section("propagation")
-    mu, _ = viscosity(case, mass)
     params = {
         "propMassX": [float(p[0]) for p in mass], "propMassY": [float(p[1]) for p in mass],
         "propMeshSize": float(prop["mesh_size"]),
@@ -87,7 +87,8 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
     mass = mass or case.section("propagation")["mass"]
     lines = lines or case_lines(case)
     t0 = time.monotonic()
-    params = propagation_params(case, mass, lines)
+    mu, calibration = viscosity(case, mass)
+    params = propagation_params(case, mass, lines, mu)
     freefem.write_params(folder / "params.idp", params, header=f"stage propagation of case {case.name}")
     t_prep = time.monotonic() - t0
     try:
@@ -101,7 +102,6 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
                                        exc.log_path) from None
         raise
     raw = read_result_json(folder)
-    mu, calibration = viscosity(case, mass)
     figures = dict(raw)
     figures.update(equivalent_viscosity=mu, bingham_calibration=calibration,
                    released_area=float(Polygon(mass).area))

@@ -53,6 +53,7 @@ class BuildingGeometry:
     wall_x: float  # m, abscissa of the impacted wall (mean of its pieces)
     wall_thickness: float  # m, out-of-plane thickness of the member(s) carrying the wall
     height: float  # m, from the support level to the top of the building
+    classify: object  # boundary-piece labeller (geometry.structure_classifier)
 
 
 def building_geometry(case: Case) -> BuildingGeometry:
@@ -73,18 +74,16 @@ def building_geometry(case: Case) -> BuildingGeometry:
         if any(poly.boundary.distance(p.centroid) < 1e-9 * max(body.length, 1) for p in wall):
             thickness = max(thickness, member["thickness"])
     return BuildingGeometry(body, flow_sign, level, min(ys), max(ys), float(np.mean(xs)),
-                            thickness, body.bounds[3] - level)
+                            thickness, body.bounds[3] - level, classify)
 
 
 def mesh_building(case: Case, folder: Path, bg: BuildingGeometry) -> meshing.MeshInfo:
     st = case.section("structure")
-    classify = geometry.structure_classifier(bg.body, bg.flow_sign, bg.support_level,
-                                             [s["segment"] for s in st["slab_loads"]])
     names = {geometry.LABEL_FREE: "free", geometry.LABEL_SUPPORT: "support",
              geometry.LABEL_IMPACT: "impacted_wall"}
     names.update({geometry.LABEL_SLAB0 + k: f"slab_load{k}" for k in range(len(st["slab_loads"]))})
     return meshing.mesh_regions([m["polygon"] for m in st["members"]], folder / "mesh.msh",
-                                st["mesh_size"], classify, (), names)
+                                st["mesh_size"], bg.classify, (), names)
 
 
 def diagram_cuts(case: Case) -> list[dict]:
