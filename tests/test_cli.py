@@ -41,6 +41,11 @@ def test_run_demo_writes_every_output(demo_case_dir, tmp_path):
     subprocess.run(["sh", str(stage / "rerun.sh")], check=True, capture_output=True)
     after = json.loads((stage / "result.json").read_text())
     assert after["discharge_in"] == before["discharge_in"]
+    # The report reads this real summary: both figures embedded, the slope's key results shown.
+    proc = slidepm("report", str(out / "demo"))
+    assert proc.returncode == 0 and "2 figures embedded" in proc.stdout, proc.stderr
+    page = (out / "demo" / "report.html").read_text()
+    assert "critical water depth" in page and "triggered area" in page
 
 
 def test_script_override_in_case_folder_is_used_and_logged(demo_case_dir, tmp_path):
@@ -71,7 +76,7 @@ def test_failing_stage_exits_non_zero_and_keeps_summary(demo_case_dir, tmp_path)
 def test_list_and_help():
     proc = slidepm("list")
     assert proc.returncode == 0 and "demo" in proc.stdout
-    for command in ("run", "validate", "list"):
+    for command in ("run", "validate", "list", "report"):
         assert slidepm(command, "--help").returncode == 0
 
 
