@@ -333,6 +333,16 @@ SCHEMA: dict[str, Section] = {
                            "model's right end, down to the building.", unit="m", default=[]),
             "runout_length": Key("float", "Coupled runs: length of the runout plane downhill of "
                                  "the building.", unit="m", default=10.0, low=0.0, low_open=True),
+            "ground_condition": Key("choice", "Coupled runs: condition on the ground lines (the "
+                                    "ground surface, the failure surface, the profile and the "
+                                    "runout plane); the building's faces are frictional, its "
+                                    "roof frictionless. As for [[propagation.lines]].condition.",
+                                    default="frictional",
+                                    choices=("frictional", "frictionless", "slip")),
+            "ground_slip": Key("float", "Coupled runs: Navier slip coefficient of the ground lines "
+                               "(ground_condition = slip); the basal analogue of Eq. 11: "
+                               "rho g cos(slope) H tan(phi) / design velocity.", unit="Pa s/m",
+                               default=0.0, low=0.0),
             "phases": Key("int", "1: one velocity field; 2: solid and fluid phases coupled by "
                           "drag (paper Eqs. 1-8).", default=1, low=1, high=2),
             "density": Key("float", "Density of the (solid) phase.", unit="kg/m3",
@@ -1095,6 +1105,10 @@ def _check_propagation(data: dict, fname: str, problems: list[Problem]) -> None:
             problems.append(Problem(fname, "structure.members", _MISSING,
                                     "the flow needs the building's outline", "describe the "
                                     "building with [[structure.members]]"))
+    if prop["ground_slip"] > 0 and prop["ground_condition"] != "slip":
+        problems.append(Problem(fname, "propagation.ground_slip", prop["ground_slip"],
+                                "is set but propagation.ground_condition is not slip",
+                                'set ground_condition = "slip" or remove ground_slip'))
     bingham = prop["bingham"]
     needed = ("viscosity", "friction_angle", "arrival_time", "path_length", "mass_length")
     if prop.get("viscosity") is None and any(bingham.get(k) is None for k in needed):

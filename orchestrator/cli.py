@@ -39,14 +39,16 @@ def _cmd_validate(args) -> int:
 def _cmd_run(args) -> int:
     case = load_case(resolve_case_path(args.case), args.set or [])
     stages = args.stages or case.stages
-    summary = run_case(case, Path(args.out), stages, make_figures=not args.no_figures)
+    summary = run_case(case, Path(args.out), stages, make_figures=not args.no_figures,
+                       force=args.force)
     run_dir = Path(args.out) / case.name
     print(f"summary: {run_dir / 'summary.json'}")
     for stage, entry in summary["stages"].items():
         figs = entry.get("figures", {})
         keys = [k for k, v in figs.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
         shown = ", ".join(f"{k} = {figs[k]:.4g}" for k in keys[:6])
-        print(f"  {stage}: {entry.get('status')}; {shown}")
+        status = "reused" if entry.get("reused") else entry.get("status")
+        print(f"  {stage}: {status}; {shown}")
     return 0
 
 
@@ -72,6 +74,22 @@ def _cmd_study(args) -> int:
               f"{best.settings}, {best.wall_time:.1f} s")
     print(f"results: {csv_path}, {json_path}, {picture}")
     return 0 if all(r.status == "done" for r in runs) else EXIT_STAGE_FAILED
+
+
+def _cmd_report(args) -> int:
+    from . import report
+
+    try:
+        run_dir = report.find_run_dir(args.run_dir)
+        path, pictures = report.write_report(run_dir, Path(args.output) if args.output else None)
+    except report.ReportError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CASE_ERROR
+    embedded = sum(p.data_uri is not None for p in pictures)
+    missing = sum(p.data_uri is None and p.listed for p in pictures)
+    print(f"report: {path} ({embedded} figures embedded"
+          + (f", {missing} missing from the run folder" if missing else "") + ")")
+    return 0
 
 
 def _cmd_list(args) -> int:
@@ -102,6 +120,8 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                        help="override a case key, e.g. --set seepage.table_depth=3 (repeatable)")
     p_run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p_run.add_argument("--force", action="store_true", help="rerun every stage, even those whose "
+                       "inputs are unchanged since their last run in the run folder")
     p_run.set_defaults(func=_cmd_run)
 
     p_val = sub.add_parser("validate", help="check a case file without running anything",
@@ -125,6 +145,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_study.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
     p_study.add_argument("--out", default="runs", help="results under OUT/<case>-study/")
     p_study.set_defaults(func=_cmd_study)
+
+    p_report = sub.add_parser("report", help="write one HTML page for a run", description=(
+        "Write RUN_DIR/report.html: the case, the verdict (damage class, capacity/demand, "
+        "drift, peak impact force...), each stage's key figures, figures, run times and "
+        "warnings, and the case file. One self-contained file (figures embedded, no "
+        "JavaScript, nothing fetched)."))
+    p_report.add_argument("run_dir", metavar="RUN_DIR",
+                          help="a run folder (runs/<case>) or a case name (then runs/<name>)")
+    p_report.add_argument("--output", metavar="FILE", help="where to write the page "
+                          "(default: RUN_DIR/report.html)")
+    p_report.set_defaults(func=_cmd_report)
 
     p_list = sub.add_parser("list", help="list the shipped cases", description="List cases/.")
     p_list.set_defaults(func=_cmd_list)

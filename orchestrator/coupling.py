@@ -37,6 +37,7 @@ class BoundaryLine:
     y1: float
     frictional: bool = True  # v = 0; False: frictionless (v.n = 0)
     wall: bool = False  # the impacted wall
+    slip: float = 0.0  # Navier slip coefficient [Pa s/m] of a frictionless line (0: free slip)
 
     @property
     def length(self) -> float:
@@ -94,14 +95,21 @@ def building_hull_path(members: Sequence[Coordinates], origin: tuple[float, floa
 
 def scene_boundary(ground: LineString, failure_surface: LineString, profile: Coordinates,
                    members: Sequence[Coordinates], building_x: float, runout_length: float,
-                   frictionless_roof: bool = True) -> tuple[list[BoundaryLine], tuple[float, float]]:
+                   frictionless_roof: bool = True, ground_condition: str = "frictional",
+                   ground_slip: float = 0.0) -> tuple[list[BoundaryLine], tuple[float, float]]:
     """Boundary lines of the propagation model (Figure 3) and the building's origin in the scene.
 
     The ground path runs over the stage-1 ground surface (left to right) with the failure
     surface of the triggered mass in place of the ground under it, then along the user's profile
     (points beyond the slope model's right end); it stops at ``building_x``, the abscissa of the
     building's uphill face, whose base is put on the path there. Then the building's hull and a
-    runout plane of ``runout_length`` follow."""
+    runout plane of ``runout_length`` follow.
+
+    ``ground_condition`` (frictional, frictionless or slip with ``ground_slip`` [Pa s/m]) applies
+    to the ground path and the runout plane; the building's faces are frictional and its roof
+    frictionless when ``frictionless_roof``."""
+    if ground_condition not in ("frictional", "frictionless", "slip"):
+        raise ValueError(f"unknown ground condition {ground_condition!r}")
     fs = list(failure_surface.coords)
     if fs[0][0] > fs[-1][0]:
         fs = fs[::-1]
@@ -119,6 +127,7 @@ def scene_boundary(ground: LineString, failure_surface: LineString, profile: Coo
     points = _merge_inline([p for p in points if p[0] < building_x - 1e-9] + [origin])
     hull, wall_first, wall_last = building_hull_path(members, origin)
     offset = len(points) - 1
+    ground_segments = offset
     points += hull[1:]
     roof_y = max(p[1] for p in hull)
     points.append((points[-1][0] + runout_length, points[-1][1]))
@@ -128,8 +137,14 @@ def scene_boundary(ground: LineString, failure_surface: LineString, profile: Coo
             continue
         on_wall = offset + wall_first <= k < offset + wall_last
         on_roof = abs(p[1] - roof_y) < 1e-9 and abs(q[1] - roof_y) < 1e-9
-        lines.append(BoundaryLine(p[0], p[1], q[0], q[1],
-                                  frictional=not (frictionless_roof and on_roof), wall=on_wall))
+        on_ground = k < ground_segments or k == len(points) - 2
+        if on_ground:
+            lines.append(BoundaryLine(p[0], p[1], q[0], q[1],
+                                      frictional=ground_condition == "frictional",
+                                      slip=ground_slip if ground_condition == "slip" else 0.0))
+        else:
+            lines.append(BoundaryLine(p[0], p[1], q[0], q[1],
+                                      frictional=not (frictionless_roof and on_roof), wall=on_wall))
     return lines, origin
 
 
@@ -140,7 +155,7 @@ def line_params(lines: Sequence[BoundaryLine]) -> dict[str, list]:
         "propLineX1": [l.x1 for l in lines], "propLineY1": [l.y1 for l in lines],
         "propLineType": [0 if l.frictional else 1 for l in lines],
         "propLineWall": [1 if l.wall else 0 for l in lines],
-        "propLineSlip": [0.0 for _ in lines],
+        "propLineSlip": [0.0 if l.frictional else float(l.slip) for l in lines],
     }
 
 
@@ -150,11 +165,54 @@ def impact_table(heights: Sequence[float], pressures: Sequence[float]) -> float:
     return float(np.trapezoid(np.asarray(pressures, float), np.asarray(heights, float)))
 
 
+def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
+                           n_heights: int = 41) -> tuple[np.ndarray, np.ndarray]:
+    """The wall pressure averaged over the force window that gives the windowed peak.
+
+    ``wall_pressure_csv`` holds the propagation solver's wall nodes at every step in contact
+    (step, t [s], dt [s], height [m], pressure [Pa]); the average is weighted by the time steps
+    over the steps with window_end - window < t <= window_end, the same trailing window as the
+    windowed peak force, and a step's pressure is 0 above its highest wet node. Returns heights
+    above the wall's base [m] (from 0 to the highest wet node in the window) and pressures [Pa].
+    A zero window gives the profile of the step at ``window_end``."""
+    data = np.genfromtxt(wall_pressure_csv, delimiter=",", names=True, ndmin=1)
+    if data.size == 0:
+        raise ValueError(f"{wall_pressure_csv}: no step in contact with the wall")
+    t = np.asarray(data["t"], float)
+    tol = 1e-9 * max(1.0, abs(window_end))
+    if window > 0:
+        chosen = (t > window_end - window + tol) & (t <= window_end + tol)
+    else:
+        chosen = np.zeros_like(t, dtype=bool)
+    if not chosen.any():  # the window holds no step: the step nearest window_end
+        chosen = np.isclose(t, t[np.argmin(abs(t - window_end))], rtol=0.0, atol=tol)
+    steps = np.unique(data["step"][chosen])
+    top = float(np.max(data["height"][chosen]))
+    grid = np.linspace(0.0, top, n_heights)
+    total = np.zeros_like(grid)
+    weight = 0.0
+    for step in steps:
+        rows = data[data["step"] == step]
+        order = np.argsort(rows["height"])
+        h, p = rows["height"][order], rows["pressure"][order]
+        profile = np.interp(grid, h, p, left=p[0], right=0.0)
+        profile[grid > h[-1] + 1e-12] = 0.0
+        total += rows["dt"][0] * profile
+        weight += rows["dt"][0]
+    return grid, total / weight
+
+
 def wall_pressure_at_peak(folder, peak_force: float) -> tuple[list[float], list[float], float]:
     """The propagation stage's pressure along the impacted wall at the peak (heights above the
-    wall's base [m], pressures [Pa], from pressure_at_peak.csv) and the peak force [N/m] the
-    structure is to be loaded to."""
-    data = np.genfromtxt(Path(folder) / "pressure_at_peak.csv", delimiter=",", names=True, ndmin=1)
+    wall's base [m], pressures [Pa]) and the peak force [N/m] the structure is to be loaded to.
+    The distribution is the one averaged over the window of the windowed peak
+    (pressure_at_windowed_peak.csv) when the stage wrote it, else the raw peak's
+    (pressure_at_peak.csv, e.g. of an older run)."""
+    folder = Path(folder)
+    path = folder / "pressure_at_windowed_peak.csv"
+    if not path.is_file():
+        path = folder / "pressure_at_peak.csv"
+    data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
     heights = [float(h) for h in np.atleast_1d(data["height"])]
     pressures = [max(0.0, float(p)) for p in np.atleast_1d(data["pressure"])]
     return heights, pressures, float(peak_force)

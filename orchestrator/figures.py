@@ -174,8 +174,11 @@ def plot_section_forces(case: Case, result: StageResult) -> Path | None:
     for c in range(n):
         for ax, key, unit in zip(axes, ("M", "N", "V"), ("kNm", "kN", "kN")):
             values = np.asarray(fig_data.get(f"cut{c}_{key}", []), float) / 1e3
-            if len(values) == len(force):
-                ax.plot(values, force, label=names[c] if c < len(names) else f"cut {c}")
+            if len(values) == len(force) and c < len(names):
+                ax.plot(values, force, label=names[c])
+            elif len(values) == len(force):  # a cut of a moment diagram: one grey legend entry
+                ax.plot(values, force, color="0.75", lw=0.6, zorder=0,
+                        label="moment-diagram cuts" if c == len(names) else None)
             ax.set_xlabel(f"{key} [{unit}]")
     axes[0].set_ylabel("impact force [kN per m of width]")
     axes[0].legend(fontsize=7)
@@ -250,17 +253,26 @@ def plot_force_history(case: Case, result: StageResult) -> Path:
 
 
 def plot_pressure_at_peak(case: Case, result: StageResult) -> Path | None:
-    """Like the paper's Figure 10b: pressure along the impacted wall at the peak."""
-    data = np.genfromtxt(result.folder / "pressure_at_peak.csv", delimiter=",", names=True, ndmin=1)
-    if data.size < 2:
+    """Like the paper's Figure 10b: pressure along the impacted wall at the peak, raw and
+    averaged over the force window (the latter is the structure's load)."""
+    raw = np.genfromtxt(result.folder / "pressure_at_peak.csv", delimiter=",", names=True, ndmin=1)
+    windowed_path = result.folder / "pressure_at_windowed_peak.csv"
+    if raw.size < 2 and not windowed_path.is_file():
         return None
-    fig, ax = plt.subplots(figsize=(4, 5))
-    ax.fill_betweenx(data["height"], 0, data["pressure"] / 1e3, color="orange", alpha=0.6)
-    ax.plot(data["pressure"] / 1e3, data["height"], color="C1")
+    fig, ax = plt.subplots(figsize=(4.5, 5))
+    if windowed_path.is_file():
+        avg = np.genfromtxt(windowed_path, delimiter=",", names=True, ndmin=1)
+        ax.fill_betweenx(avg["height"], 0, avg["pressure"] / 1e3, color="orange", alpha=0.6,
+                         label=f"mean over {case.section('propagation')['force_window']:g} s "
+                               "(structure load)")
+    if raw.size >= 2:
+        ax.plot(raw["pressure"] / 1e3, raw["height"], color="C0", marker=".",
+                label=f"raw peak, t = {result.figures.get('peak_time', float('nan')):.3g} s")
     ax.set_xlabel("pressure [kPa]")
     ax.set_ylabel("height above the wall base [m]")
     ax.set_title("pressure on the wall at the peak")
     ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
     return _save(fig, result.folder / "pressure_at_peak.png")
 
 

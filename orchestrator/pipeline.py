@@ -2,10 +2,17 @@
 
 The summary is rewritten after every stage, so an interrupted or failed run keeps every stage
 that finished.
+
+A stage whose inputs are unchanged since it last finished in the run folder is reused, not rerun:
+its fingerprint hashes the case sections it reads, what the stages before it hand over, its
+FreeFEM script (an override in the case folder included) with the shared library, and the
+version of slidepm. ``force`` reruns it anyway.
 """
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
+import hashlib
 import json
 import time
 from pathlib import Path
@@ -15,12 +22,15 @@ from shapely.geometry import LineString
 
 from . import __version__, coupling, figures, geometry
 from .case import Case, slope_outline
-from .freefem import FreeFemError
+from .freefem import LIB_DIR, FreeFemError, resolve_script
 from .stages import propagation, seepage, slope, structure
 from .stages.base import StageResult
 
 STAGE_MODULES = {"seepage": seepage, "slope": slope, "propagation": propagation,
                  "structure": structure}
+# The case sections each stage reads (run.time_limit is left out: it changes no result).
+STAGE_SECTIONS = {"seepage": ("slope", "seepage"), "slope": ("slope", "seepage"),
+                  "propagation": ("propagation",), "structure": ("structure",)}
 
 
 class StageFailed(RuntimeError):
@@ -51,7 +61,9 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
         members = [m["polygon"] for m in case.section("structure")["members"]]
         try:
             lines, _ = coupling.scene_boundary(ground, failure, prop["profile"], members,
-                                               prop["building_x"], prop["runout_length"])
+                                               prop["building_x"], prop["runout_length"],
+                                               ground_condition=prop["ground_condition"],
+                                               ground_slip=prop["ground_slip"])
         except ValueError as exc:
             raise HandOverError(str(exc)) from None
         mass, change = coupling.initial_mass(fig["triggered_polygon"], prop["mesh_size"])
@@ -76,9 +88,37 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
     return {}
 
 
+def _jsonable(value):
+    if dataclasses.is_dataclass(value):
+        return dataclasses.asdict(value)
+    raise TypeError(f"cannot fingerprint {type(value).__name__}")
+
+
+def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
+    """SHA-256 of everything a stage's result depends on (see the module docstring)."""
+    script = resolve_script(STAGE_MODULES[stage].SCRIPT, [case.folder])
+    material = {
+        "stage": stage, "version": __version__,
+        "sections": {name: case.data.get(name) for name in STAGE_SECTIONS[stage]},
+        "inputs": inputs,
+        "script": script.read_text(),
+        "library": {p.name: p.read_text() for p in sorted(LIB_DIR.glob("*.idp"))},
+    }
+    text = json.dumps(material, sort_keys=True, default=_jsonable)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _reusable(entry: dict | None, fingerprint: str) -> bool:
+    return bool(entry) and entry.get("status") == "done" \
+        and entry.get("fingerprint") == fingerprint \
+        and (Path(entry.get("folder", "")) / "result.json").is_file()
+
+
 def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
-             echo: Callable[[str], None] = print, make_figures: bool = True) -> dict:
-    """Run ``stages`` (default: the case's own list) and return the summary dict."""
+             echo: Callable[[str], None] = print, make_figures: bool = True,
+             force: bool = False) -> dict:
+    """Run ``stages`` (default: the case's own list) and return the summary dict; a stage whose
+    fingerprint matches its last finished run in the folder is reused unless ``force``."""
     stages = list(stages or case.stages)
     unknown = [s for s in stages if s not in STAGE_MODULES]
     if unknown:
@@ -89,12 +129,13 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
     summary_path = run_dir / "summary.json"
     summary = {"case": case.name, "case_file": str(case.path), "slidepm_version": __version__,
                "started": _now(), "stages": {}, "warnings": []}
+    previous_stages: dict = {}
     if summary_path.is_file():
         try:
-            previous = json.loads(summary_path.read_text())
-            summary["stages"] = {k: v for k, v in previous.get("stages", {}).items() if k not in stages}
+            previous_stages = json.loads(summary_path.read_text()).get("stages", {})
         except json.JSONDecodeError:
             pass
+    summary["stages"] = {k: v for k, v in previous_stages.items() if k not in stages}
 
     def save() -> None:
         summary["updated"] = _now()
@@ -106,15 +147,34 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
         for name, entry in summary["stages"].items() if entry.get("status") == "done"}
     for stage in stages:
         folder = run_dir / stage
-        echo(f"[{stage}] running in {folder}")
         t0 = time.monotonic()
+        try:
+            inputs = _hand_over(stage, results, case)
+        except HandOverError as exc:
+            summary["stages"][stage] = {"status": "failed", "error": str(exc),
+                                        "timings": {"total": time.monotonic() - t0}}
+            save()
+            raise StageFailed(stage, str(exc), summary_path) from None
+        fingerprint = stage_fingerprint(case, stage, inputs)
+        before = previous_stages.get(stage)
+        if not force and _reusable(before, fingerprint):
+            results[stage] = StageResult(stage, Path(before["folder"]), before.get("figures", {}),
+                                         before.get("timings", {}), before.get("files", {}),
+                                         before.get("warnings", []))
+            summary["stages"][stage] = {**before, "reused": True}
+            summary["warnings"] += [f"{stage}: {w}" for w in before.get("warnings", [])]
+            save()
+            echo(f"[{stage}] reused: inputs unchanged since {before.get('finished', 'its last run')} "
+                 f"({folder}; --force reruns it)")
+            continue
+        echo(f"[{stage}] running in {folder}")
 
         def progress(done: int, total: int, text: str, _stage=stage) -> None:
             echo(f"[{_stage}] {done}/{total} {text}")
 
         try:
             result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress,
-                                                           **_hand_over(stage, results, case))
+                                                           **inputs)
         except (FreeFemError, HandOverError) as exc:
             summary["stages"][stage] = {"status": "failed", "error": str(exc),
                                         "timings": {"total": time.monotonic() - t0}}
@@ -131,7 +191,8 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
             result.timings["figures"] = time.monotonic() - t_fig
         result.timings["total"] = time.monotonic() - t0
         results[stage] = result
-        entry = {"status": "done", **result.to_json()}
+        entry = {"status": "done", **result.to_json(), "fingerprint": fingerprint,
+                 "finished": _now(), "reused": False}
         summary["stages"][stage] = entry
         summary["warnings"] += [f"{stage}: {w}" for w in result.warnings]
         save()

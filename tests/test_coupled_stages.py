@@ -1,5 +1,6 @@
 """The hand-over from propagation to structure inside one case (cases/flume-65-wall): the wall
-pressure at the peak reaches the structure unchanged and is scaled to the peak force."""
+pressure averaged over the window of the windowed peak reaches the structure unchanged and is
+scaled to the windowed peak force."""
 from __future__ import annotations
 
 import numpy as np
@@ -19,9 +20,9 @@ def test_propagation_pressure_loads_the_structure(tmp_path):
     struct = summary["stages"]["structure"]["figures"]
     heights, pressures, _ = coupling.wall_pressure_at_peak(tmp_path / case.name / "propagation", 0.0)
     table_force = coupling.impact_table(heights, pressures)
-    # Force preserved: the table integrates to the raw peak force of stage 2 (its own integral
-    # of the same pressures along the wall) ...
-    assert table_force == pytest.approx(prop["peak_impact_force"], rel=0.02)
+    # Force preserved: the window-averaged table integrates to the windowed peak force of
+    # stage 2 (the same average of its own integral of the wall pressure) ...
+    assert table_force == pytest.approx(prop["peak_impact_force_windowed"], rel=0.02)
     # ... the structure applies that table (its quadrature on 0.01 m edges of a table that ends
     # abruptly where the contact ends costs < 2 %) ...
     assert struct["impact_force_ref"] == pytest.approx(table_force, rel=0.02)

@@ -74,3 +74,44 @@ def test_initial_mass_keeps_the_area_and_drops_near_duplicates():
     square = [[0, 0], [2, 0], [2, 1e-9], [2, 1], [0, 1]]
     coords, change = coupling.initial_mass(square, mesh_size=0.2)
     assert len(coords) == 4 and abs(change) < 1e-6
+
+
+def test_ground_lines_take_the_ground_condition_and_the_building_keeps_its_own():
+    lines, _ = coupling.scene_boundary(GROUND, FAILURE, [(60, 12), (90, 6), (130, 6)], MEMBERS,
+                                       100.0, runout_length=20.0, ground_condition="slip",
+                                       ground_slip=3330.0)
+    on_building = [l for l in lines if 100 <= min(l.x0, l.x1) and max(l.x0, l.x1) <= 106
+                   and max(l.y0, l.y1) > 6.0]
+    ground = [l for l in lines if l not in on_building]
+    assert len(on_building) == 3 and len(ground) == len(lines) - 3
+    assert all(not l.frictional and l.slip == 3330.0 for l in ground)
+    assert ground[-1].x1 == pytest.approx(126.0)  # the runout plane is ground too
+    assert [l.frictional for l in on_building] == [True, False, True]  # face, roof, back
+    assert all(l.slip == 0.0 for l in on_building)
+    params = coupling.line_params(lines)
+    assert params["propLineType"] == [0 if l.frictional else 1 for l in lines]
+    assert params["propLineSlip"] == [l.slip for l in lines]
+    with pytest.raises(ValueError, match="unknown ground condition"):
+        coupling.scene_boundary(GROUND, FAILURE, [], MEMBERS, 45.0, 5.0, ground_condition="ice")
+
+
+def _wall_csv(path, rows):
+    path.write_text("step,t,dt,height,pressure\n" + "".join(
+        f"{s},{t},{dt},{h},{p}\n" for s, t, dt, h, p in rows))
+    return path
+
+
+def test_windowed_wall_pressure_is_the_time_weighted_mean_over_the_window(tmp_path):
+    rows = [(1, 0.1, 0.1, 0.0, 900.0), (1, 0.1, 0.1, 1.0, 900.0),   # before the window
+            (2, 0.2, 0.1, 0.0, 100.0), (2, 0.2, 0.1, 1.0, 0.0),
+            (3, 0.4, 0.2, 0.0, 400.0), (3, 0.4, 0.2, 2.0, 0.0)]
+    heights, pressures = coupling.windowed_wall_pressure(_wall_csv(tmp_path / "w.csv", rows),
+                                                         window_end=0.4, window=0.25, n_heights=5)
+    assert heights == pytest.approx([0.0, 0.5, 1.0, 1.5, 2.0])
+    # step 2 (weight 0.1): 100, 50, 0, 0, 0; step 3 (weight 0.2): 400, 300, 200, 100, 0
+    assert pressures == pytest.approx([300.0, 650 / 3, 400 / 3, 200 / 3, 0.0])
+    # the force of the mean table is the mean of the steps' forces (trapezoid, exact here)
+    assert coupling.impact_table(heights, pressures) == pytest.approx((0.1 * 50 + 0.2 * 400) / 0.3)
+    # a zero window: the profile of the step at window_end
+    _, single = coupling.windowed_wall_pressure(tmp_path / "w.csv", 0.2, 0.0, n_heights=3)
+    assert single == pytest.approx([100.0, 50.0, 0.0])

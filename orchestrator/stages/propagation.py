@@ -5,7 +5,9 @@ arrival_time [s], residual_force [N/m], mass_error [-], volume_correction_total 
 n_remeshings, nodes_inside_max, checks {...}, equivalent_viscosity [Pa s] (and the Bingham
 calibration when used), plus every field of result.json. Files: force.csv (t, force, viscous,
 contact_length, area, front, dt, ...), pressure_at_peak.csv (height above the wall base [m],
-pressure [Pa]), flow.pvd + flow_*.vtu.
+pressure [Pa] at the raw peak), pressure_at_windowed_peak.csv (the same, averaged over the force
+window of the windowed peak: the structure's load), wall_pressure.csv (every step in contact),
+flow.pvd + flow_*.vtu.
 """
 from __future__ import annotations
 
@@ -16,7 +18,7 @@ from shapely.geometry import Polygon
 
 from .. import freefem, rheology
 from ..case import Case
-from ..coupling import BoundaryLine, line_params
+from ..coupling import BoundaryLine, line_params, windowed_wall_pressure
 from .base import StageResult, read_result_json
 
 NAME = "propagation"
@@ -26,7 +28,8 @@ REMESH_CODES = {"none": 0, "adapt": 1, "retriangulate": 2, "hybrid": 3, "boundar
 
 def case_lines(case: Case) -> list[BoundaryLine]:
     return [BoundaryLine(l["start"][0], l["start"][1], l["end"][0], l["end"][1],
-                         frictional=l["condition"] == "frictional", wall=l["wall"])
+                         frictional=l["condition"] == "frictional", wall=l["wall"],
+                         slip=float(l["slip"]) if l["condition"] == "slip" else 0.0)
             for l in case.section("propagation")["lines"]]
 
 
@@ -75,8 +78,6 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propVtkEvery": int(prop["snapshots"]), "propProgressEvery": 50,
     }
     params.update(line_params(lines))
-    slips = {i: float(l["slip"]) for i, l in enumerate(prop["lines"]) if l["condition"] == "slip"}
-    params["propLineSlip"] = [slips.get(i, 0.0) for i in range(len(lines))]
     return params
 
 
@@ -106,6 +107,16 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
     figures.update(equivalent_viscosity=mu, bingham_calibration=calibration,
                    released_area=float(Polygon(mass).area))
     warnings = list(raw.get("warnings", []))
+    files = {"force": "force.csv", "pressure_at_peak": "pressure_at_peak.csv",
+             "fields": "flow.pvd", "log": "freefem.log", "script": str(run_info.script_source)}
+    if raw.get("arrival_time", -1) >= 0 and (folder / "wall_pressure.csv").is_file():
+        heights, pressures = windowed_wall_pressure(
+            folder / "wall_pressure.csv", raw["peak_windowed_time"],
+            float(case.section("propagation")["force_window"]))
+        with open(folder / "pressure_at_windowed_peak.csv", "w") as out:
+            out.write("height,pressure\n")
+            out.writelines(f"{h:.10g},{p:.10g}\n" for h, p in zip(heights, pressures))
+        files["pressure_at_windowed_peak"] = "pressure_at_windowed_peak.csv"
     checks = raw.get("checks", {})
     if checks and not checks.get("ok", False):
         failed = [k for k, v in checks.items() if k != "ok" and not v]
@@ -113,7 +124,4 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
                         "try a smaller propagation.time_step or move_fraction, or a finer mesh")
     return StageResult(NAME, folder, figures,
                        timings={"prepare": t_prep, "freefem": run_info.elapsed},
-                       files={"force": "force.csv", "pressure_at_peak": "pressure_at_peak.csv",
-                              "fields": "flow.pvd", "log": "freefem.log",
-                              "script": str(run_info.script_source)},
-                       warnings=warnings)
+                       files=files, warnings=warnings)

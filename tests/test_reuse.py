@@ -1,0 +1,140 @@
+"""Stage reuse (issue 6): a stage whose inputs are unchanged since its last run in the run folder
+is not rerun; a change reruns it and every stage it feeds; ``force`` reruns all."""
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from orchestrator import pipeline
+from orchestrator.case import load_case
+from orchestrator.stages.base import StageResult
+from orchestrator.stages.structure import ImpactLoad
+
+from conftest import CASES
+
+
+class FakeStage:
+    """Stands in for a FreeFEM stage: records its calls, writes a result.json whose figure
+    depends on the inputs it was given, so the hand-over sees a change upstream."""
+
+    def __init__(self, name: str, script: str, calls: list):
+        self.NAME, self.SCRIPT, self.calls = name, script, calls
+
+    def run(self, case, folder: Path, progress=None, **inputs) -> StageResult:
+        self.calls.append(self.NAME)
+        folder.mkdir(parents=True, exist_ok=True)
+        section = {"seepage": "seepage", "slope": "slope"}.get(self.NAME, self.NAME)
+        value = json.dumps(case.data.get(section), sort_keys=True, default=str)
+        value += json.dumps(inputs, sort_keys=True, default=lambda o: o.__dict__)
+        figures = {"digest": hash(value) % 1000003}
+        (folder / "result.json").write_text(json.dumps(figures))
+        return StageResult(self.NAME, folder, figures)
+
+
+@pytest.fixture
+def fake_chain(monkeypatch):
+    """Stages structure-only and propagation -> structure with fake solvers and hand-over."""
+    calls: list[str] = []
+    modules = {name: FakeStage(name, mod.SCRIPT, calls)
+               for name, mod in pipeline.STAGE_MODULES.items()}
+    monkeypatch.setattr(pipeline, "STAGE_MODULES", modules)
+
+    def hand_over(stage, results, case=None):
+        if stage == "structure" and "propagation" in results:
+            return {"load": ImpactLoad([0.0, 1.0], [1.0, 0.0],
+                                       float(results["propagation"].figures["digest"]))}
+        return {}
+
+    monkeypatch.setattr(pipeline, "_hand_over", hand_over)
+    return calls
+
+
+def _copy_case(tmp_path: Path, name: str) -> Path:
+    target = tmp_path / "cases" / name
+    shutil.copytree(CASES / name, target)
+    return target / "case.toml"
+
+
+def _run(path: Path, out: Path, **kw) -> dict:
+    return pipeline.run_case(load_case(path), out, echo=lambda _: None, make_figures=False, **kw)
+
+
+def test_unchanged_stages_are_reused_and_a_change_reruns_only_what_it_feeds(tmp_path, fake_chain):
+    path = _copy_case(tmp_path, "flume-65-wall")
+    shutil.copytree(CASES / "flume-65", tmp_path / "cases" / "flume-65")  # its base case
+    out = tmp_path / "runs"
+    _run(path, out)
+    assert fake_chain == ["propagation", "structure"]
+
+    fake_chain.clear()
+    summary = _run(path, out)
+    assert fake_chain == []
+    assert all(entry["reused"] for entry in summary["stages"].values())
+
+    # A stage-3 material changes: only the structure reruns.
+    text = path.read_text()
+    assert "yield_stress = 1.5e4" in text
+    path.write_text(text.replace("yield_stress = 1.5e4", "yield_stress = 2.0e4"))
+    fake_chain.clear()
+    summary = _run(path, out)
+    assert fake_chain == ["structure"]
+    assert summary["stages"]["propagation"]["reused"] and not summary["stages"]["structure"]["reused"]
+
+    # A stage-2 setting changes: the propagation reruns, and the structure it loads with it.
+    path.write_text(path.read_text().replace('stages = ["propagation", "structure"]',
+                                             'stages = ["propagation", "structure"]\n'
+                                             '[propagation]\nend_time = 2.5'))
+    fake_chain.clear()
+    _run(path, out)
+    assert fake_chain == ["propagation", "structure"]
+
+    fake_chain.clear()
+    _run(path, out, force=True)
+    assert fake_chain == ["propagation", "structure"]
+
+
+def test_an_edited_script_override_reruns_its_stage(tmp_path, fake_chain):
+    path = _copy_case(tmp_path, "fictive-building")
+    out = tmp_path / "runs"
+    _run(path, out)
+    _run(path, out)
+    assert fake_chain == ["structure"]
+    shutil.copy(pipeline.resolve_script("structure.edp"), path.parent / "structure.edp")
+    with open(path.parent / "structure.edp", "a") as script:
+        script.write("\n// an engineer's edit\n")
+    _run(path, out)
+    assert fake_chain == ["structure", "structure"]
+
+
+def test_a_stage_that_failed_or_lost_its_result_is_not_reused(tmp_path, fake_chain):
+    path = _copy_case(tmp_path, "fictive-building")
+    out = tmp_path / "runs"
+    summary = _run(path, out)
+    (Path(summary["stages"]["structure"]["folder"]) / "result.json").unlink()
+    _run(path, out)
+    assert fake_chain == ["structure", "structure"]
+    summary_path = out / "fictive-building" / "summary.json"
+    data = json.loads(summary_path.read_text())
+    data["stages"]["structure"]["status"] = "failed"
+    summary_path.write_text(json.dumps(data))
+    _run(path, out)
+    assert fake_chain == ["structure"] * 3
+
+
+def test_seepage_is_reused_for_real_and_rerun_when_its_section_changes(tmp_path):
+    """The same with FreeFEM: the demo's seepage stage (about a second)."""
+    path = _copy_case(tmp_path, "demo")
+    out = tmp_path / "runs"
+    first = _run(path, out, stages=["seepage"])["stages"]["seepage"]
+    log = Path(first["folder"]) / "freefem.log"
+    stamp = log.stat().st_mtime_ns
+    again = _run(path, out, stages=["seepage"])["stages"]["seepage"]
+    assert again["reused"] and log.stat().st_mtime_ns == stamp
+    assert again["figures"] == first["figures"]
+    path.write_text(path.read_text().replace("recharge = 6.0e-7", "recharge = 3.0e-7"))
+    changed = _run(path, out, stages=["seepage"])["stages"]["seepage"]
+    assert not changed["reused"] and log.stat().st_mtime_ns != stamp
+    assert changed["figures"]["discharge_in"] < first["figures"]["discharge_in"]
