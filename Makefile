@@ -19,7 +19,8 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: setup
-	$(BIN)/slidepm run demo
+	$(BIN)/slidepm run demo-scene
+	$(BIN)/slidepm report runs/demo-scene
 
 test: setup
 	$(BIN)/python -m pytest -q
