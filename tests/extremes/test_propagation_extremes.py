@@ -1,0 +1,245 @@
+"""Propagation stage at the edges of its range (issue 7): each run either finishes with its checks
+(mass within 1 %, no node in an obstacle, force finite and non-negative, completed) or stops with
+a message that says what went wrong and which setting to change. Never a hang (every run has a
+wall-clock limit, run.time_limit), a NaN in a result or a silently wrong answer: every check a
+result claims as passed, also in a run that stopped, is verified here from the run's own files.
+
+The variants start from cases/flume-45, coarsened (mesh 0.05 m, 1.5 s, no snapshots) and with
+the block released 0.6 m up the incline instead of 1.8 m, so that the mass hits the wall within
+the simulated time and the force checks see an impact. Outcomes and times: docs/performance.md."""
+from __future__ import annotations
+
+import copy
+import json
+import time
+import tomllib
+
+import meshio
+import numpy as np
+import pytest
+from shapely.geometry import Polygon
+
+from orchestrator.case import load_case
+from orchestrator.freefem import FreeFemError, FreeFemTimeout
+from orchestrator.stages import propagation
+
+from conftest import CASES
+from extremes_helpers import (flume, flume_solid, names_a_setting, non_finite, nodes_inside,
+                              read_columns, record, toml_text, write_case)
+
+FLUME_45 = tomllib.loads((CASES / "flume-45" / "case.toml").read_text())
+FRONT = 0.6          # m up the incline: the block reaches the wall at about 0.8 s
+CHECK_KEYS = {"mass_within_1pct", "volume_correction_within_limit", "no_node_inside_obstacle",
+              "force_finite_nonnegative", "completed", "no_error", "ok"}
+
+
+def base(**geometry) -> dict:
+    """cases/flume-45, coarsened, with the flume built by extremes_helpers.flume."""
+    data = copy.deepcopy(FLUME_45)
+    prop = data["propagation"]
+    shape = flume(geometry.pop("angle", 45.0), front=geometry.pop("front", FRONT), **geometry)
+    prop.update(mass=shape["mass"], lines=shape["lines"], mesh_size=0.05, end_time=1.5,
+                snapshots=0)
+    prop["bingham"]["mean_pressure"] = shape["mean_pressure"]
+    data["case"]["title"] = "propagation extreme"
+    return data
+
+
+def variant(geometry=None, time_limit=60.0, **keys) -> dict:
+    data = base(**(geometry or {}))
+    data["propagation"].update(keys)
+    data["run"]["time_limit"] = time_limit
+    return data
+
+
+#: name -> (case data, quick?, marks)
+VARIANTS = {
+    "flume 30 deg": (variant({"angle": 30.0, "front": 1.8}), False, ()),
+    "flume 80 deg": (variant({"angle": 80.0, "front": 1.8}), True, ()),
+    "viscosity 1e-3 Pa s": (variant(viscosity=1.0e-3, time_limit=240.0), True, ()),
+    "viscosity 1e7 Pa s": (variant(viscosity=1.0e7), True, ()),
+    "two-phase, density ratio 1, no drag": (
+        variant(phases=2, fluid_density=1379.0, solid_fraction=0.5, drag=0.0), False, ()),
+    "two-phase, density ratio 1, drag 1e9": (
+        variant(phases=2, fluid_density=1379.0, solid_fraction=0.5, drag=1.0e9), False, ()),
+    "two-phase, density ratio 3, no drag": (
+        variant(phases=2, fluid_density=1379.0 / 3, solid_fraction=0.5, drag=0.0), False, ()),
+    "two-phase, density ratio 3, drag 1e9": (
+        variant(phases=2, fluid_density=1379.0 / 3, solid_fraction=0.5, drag=1.0e9), True, ()),
+    "time step 0.5 s (100 x the default)": (variant(time_step=0.5, time_limit=120.0), True, ()),
+    "very coarse mesh 0.15 m": (variant(mesh_size=0.15), True, ()),
+    "fine mesh 0.02 m": (variant(mesh_size=0.02, end_time=1.2, time_limit=300.0), False, ()),
+    "acute corner 25 deg (65 deg incline into the wall)": (
+        variant({"angle": 65.0, "runout": 0.0}), True, ()),
+    "tiny mass 0.1 x 0.05 m (4 elements)": (variant({"length": 0.1, "thickness": 0.05}), True, ()),
+    "very large mass 1.2 x 0.4 m (5 x the basin)": (
+        variant({"length": 1.2, "thickness": 0.4}, time_limit=240.0), False, ()),
+}
+
+
+def _params(names):
+    return [pytest.param(n, marks=list(VARIANTS[n][2]) + ([] if VARIANTS[n][1] else
+                                                          [pytest.mark.slow]))
+            for n in names]
+
+
+def verify_claims(fig, folder, case) -> list[str]:
+    """Every check the result claims as passed, verified from the run's files; returns the
+    claims that do not hold (a silently wrong answer)."""
+    checks = fig["checks"]
+    prop = case.section("propagation")
+    wrong = []
+    history = read_columns(folder / "force.csv")
+    a0 = fig["area_initial"]
+    released = Polygon(prop["mass"]).area
+    if abs(a0 / released - 1) > 1e-4:
+        wrong.append(f"initial mesh area {a0} is not the released polygon's {released}")
+    if checks["mass_within_1pct"]:
+        logged = history["area"] if history else np.array([a0])
+        worst = max(float(np.max(np.abs(logged / a0 - 1))),
+                    abs(fig["area_min"] / a0 - 1), abs(fig["area_max"] / a0 - 1))
+        final = abs(fig["area_final"] / a0 - 1)
+        if final >= 0.01 or worst >= 0.01 or abs(fig["mass_error"]) >= 0.01:
+            wrong.append(f"mass_within_1pct claimed: final {final:.2%}, worst step {worst:.2%}")
+    if checks["volume_correction_within_limit"]:
+        if abs(fig["volume_correction_total"]) > prop["correction_limit"] * (1 + 1e-9):
+            wrong.append(f"correction {fig['volume_correction_total']:.2%} over the limit")
+    if checks["no_node_inside_obstacle"]:
+        deep = nodes_inside(flume_solid(prop["lines"]), folder / "nodes_final.csv",
+                            1e-5 * prop["mesh_size"])
+        if fig["nodes_inside_max"] != 0 or deep:
+            wrong.append(f"no node inside claimed: nodes_inside_max {fig['nodes_inside_max']}, "
+                         f"{deep} final nodes inside the flume's solid")
+    if checks["force_finite_nonnegative"]:
+        f = history["force"] if history else np.zeros(1)
+        peak = fig["peak_impact_force"]
+        if not (np.all(np.isfinite(f)) and peak >= 0 and fig["residual_force"] >= 0
+                and fig["peak_impact_force_windowed"] >= 0 and f.min() >= -0.05 * peak
+                and abs(f.max() - peak) <= 1e-9 * max(peak, 1.0)):
+            wrong.append(f"force check claimed: peak {peak}, history {f.min()} .. {f.max()}")
+    if checks["completed"]:
+        if abs(fig["t_end"] - prop["end_time"]) > 1e-9 * prop["end_time"]:
+            wrong.append(f"completed claimed at t = {fig['t_end']} s of {prop['end_time']} s")
+    if checks["ok"] and not all(v for k, v in checks.items() if k != "ok"):
+        wrong.append(f"ok claimed with a failed check: {checks}")
+    return wrong
+
+
+def check_files(fig, folder, case) -> list[str]:
+    """No NaN anywhere (result.json, force.csv), all checks recorded, claims verified."""
+    problems = [f"non-finite {p}" for p in non_finite(fig)]
+    history = read_columns(folder / "force.csv")
+    problems += [f"non-finite force.csv:{k}" for k, c in history.items()
+                 if not np.all(np.isfinite(c))]
+    if not set(fig.get("checks", {})) >= CHECK_KEYS:
+        problems.append(f"checks not all recorded: {fig.get('checks')}")
+        return problems
+    if history:   # the step never exceeds the automatic limit nor the requested step
+        dt, limit = history["dt"], history["dt_limit"]
+        if not (np.all(dt <= limit * (1 + 1e-9))
+                and np.all(dt <= case.section("propagation")["time_step"] * (1 + 1e-12))):
+            problems.append(f"a step above the limit: dt max {dt.max()}")
+    return problems + verify_claims(fig, folder, case)
+
+
+_RUNS: dict = {}
+
+
+def run_variant(name, tmp_path):
+    """Run a variant (once per session); returns (StageResult or None if it stopped, folder,
+    case). A stop must name the setting to change and leave consistent files."""
+    if name in _RUNS:
+        return _RUNS[name]
+    case = load_case(write_case(tmp_path, VARIANTS[name][0]))
+    folder = tmp_path / "propagation"
+    t0 = time.monotonic()
+    try:
+        result = propagation.run(case, folder)
+    except FreeFemTimeout as exc:
+        record("propagation", name, f"hung: {exc}", time.monotonic() - t0)
+        pytest.fail(f"the run hung until the time limit: {exc}")
+    except FreeFemError as exc:
+        seconds = time.monotonic() - t0
+        raw = json.loads((folder / "result.json").read_text()) \
+            if exc.returncode == 3 and (folder / "result.json").is_file() else {}
+        record("propagation", name, f"stopped: {raw.get('error') or exc.error_line}", seconds,
+               t_stop=raw.get("t_end"))
+        assert names_a_setting(str(exc)), f"the message names no setting to change: {exc}"
+        if raw:           # the solver's own stop: its files must be consistent too
+            problems = check_files(raw, folder, case)
+            assert not problems, problems
+            assert not raw["checks"]["ok"] and not raw["checks"]["no_error"], raw["checks"]
+        _RUNS[name] = (None, folder, case)
+        return _RUNS[name]
+    seconds = time.monotonic() - t0
+    fig = result.figures
+    checks = fig["checks"]
+    failed = sorted(k for k, v in checks.items() if not v and k != "ok")
+    outcome = ("checks ok" if checks["ok"] else f"checks failed: {', '.join(failed)}"
+               f" ({fig.get('stop_reason') or 'no reason'})")
+    record("propagation", name, outcome, seconds, mass_error=fig.get("mass_error"),
+           area_max=fig["area_max"] / fig["area_initial"] - 1,
+           peak=fig.get("peak_impact_force_windowed"), arrival=fig.get("arrival_time"),
+           steps=fig.get("steps"), correction=fig.get("volume_correction_total"),
+           dt_max=fig.get("dt_max"), warnings=result.warnings)
+    _RUNS[name] = (result, folder, case)
+    return _RUNS[name]
+
+
+@pytest.mark.parametrize("name", _params(VARIANTS))
+def test_propagation_extreme_finishes_with_checks_or_says_why(name, tmp_path):
+    result, folder, case = run_variant(name, tmp_path)
+    if result is None:
+        return                            # stopped, named the setting, files consistent
+    fig = result.figures
+    problems = check_files(fig, folder, case)
+    assert not problems, problems
+    if not fig["checks"]["ok"]:
+        # a run that did not pass its checks must say so, and what to change
+        text = " ".join(result.warnings) + " " + fig.get("stop_reason", "")
+        assert any("run checks failed" in w for w in result.warnings), result.warnings
+        assert names_a_setting(text), text
+        if not fig["checks"]["completed"]:
+            assert fig["stop_reason"], "stopped early without a reason"
+    if name.startswith("time step"):
+        # the automatic limit caps the step far below the requested 0.5 s
+        assert fig["dt_max"] < 0.01, fig["dt_max"]
+    if "drag 1e9" in name:
+        # K' = 1e9 kg/(m3 s) ties the phases: one velocity
+        last = sorted(folder.glob("flow_*.vtu"))[-1]
+        pts = meshio.read(last).point_data
+        vs, vf = pts["velocity"], pts["velocity_f"]
+        assert np.abs(vs - vf).max() <= 1e-2 * np.abs(vs).max()
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "the time stepping does not converge as dt -> 0: between steps only the vertex (P1) "
+    "velocities are kept and the P1b bubble of v^n is dropped (docs/propagation-solver.md, "
+    "Method), so rho/dt damps the bubble and small steps tend to the locking P1/P1 element; "
+    "arrival 0.84 s at the default 0.005 s, 1.01 s at 0.001 s, 1.33 s at 0.0005 s, 1.12 s with "
+    "the 0.5 s request capped to 0.0003-0.0017 s (windowed peak 102 -> 55 N/m); with the bubble "
+    "kept between steps (a local experiment): 0.79, 0.82, 0.88 and 0.82 s"))
+def test_time_step_far_beyond_the_limit_gives_the_default_step_answer(tmp_path):
+    """The automatic limit makes a too-large time step safe: the run gives the answer of a run
+    at the default step, within the time-discretisation error of the default step."""
+    capped, _, _ = run_variant("time step 0.5 s (100 x the default)", tmp_path / "capped")
+    assert capped is not None
+    data = variant()
+    ref = propagation.run(load_case(write_case(tmp_path / "default", data)),
+                          tmp_path / "default" / "propagation").figures
+    assert ref["checks"]["ok"]
+    got = capped.figures
+    assert got["arrival_time"] == pytest.approx(ref["arrival_time"], rel=0.10)
+    assert got["peak_impact_force_windowed"] == pytest.approx(ref["peak_impact_force_windowed"],
+                                                              rel=0.25)
+
+
+@pytest.mark.parametrize("angle", [45, 50, 55, 60, 65])
+def test_flume_helper_reproduces_the_flume_cases(angle):
+    """extremes_helpers.flume builds cases/flume-<angle> exactly (no FreeFEM run)."""
+    case = tomllib.loads((CASES / f"flume-{angle}" / "case.toml").read_text())
+    shape = flume(float(angle))
+    assert shape["mass"] == case["propagation"]["mass"]
+    assert shape["lines"] == case["propagation"]["lines"]
+    assert shape["mean_pressure"] == case["propagation"]["bingham"]["mean_pressure"]
+    assert tomllib.loads(toml_text(case)) == case
