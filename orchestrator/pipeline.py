@@ -5,8 +5,8 @@ that finished.
 
 A stage whose inputs are unchanged since it last finished in the run folder is reused, not rerun:
 its fingerprint hashes the case sections it reads, what the stages before it hand over, its
-FreeFEM script (an override in the case folder included) with the shared library, and the
-version of slidepm. ``force`` reruns it anyway.
+FreeFEM script (an override in the case folder included) with the lib/*.idp files it includes,
+and the version of slidepm. ``force`` reruns it anyway.
 """
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ import dataclasses
 import datetime as _dt
 import hashlib
 import json
+import re
 import time
 from pathlib import Path
 from typing import Callable, Sequence
@@ -49,6 +50,11 @@ class HandOverError(RuntimeError):
     pass
 
 
+class NothingToDo(RuntimeError):
+    """A stage has no input because of what an earlier stage found (e.g. the flow never reaches
+    the building): it is skipped with this reason, which is a result, not a failure."""
+
+
 def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = None) -> dict:
     """Inputs a stage takes from the stages run before it in this case (coupling.py)."""
     if stage == "propagation" and "slope" in results and case is not None:
@@ -82,6 +88,10 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
                             "in this run folder: run it too or give structure.load.pressure")
     if stage == "structure" and "propagation" in results:
         prop = results["propagation"]
+        if prop.figures.get("arrival_time", -1) < 0:
+            raise NothingToDo("the flow did not reach the building's wall within "
+                              "propagation.end_time: no impact load, the building is not hit "
+                              "(lengthen propagation.end_time if the flow was still moving)")
         heights, pressures, peak = coupling.wall_pressure_at_peak(
             prop.folder, prop.figures["peak_impact_force_windowed"])
         return {"load": structure.ImpactLoad(heights, pressures, peak)}
@@ -94,15 +104,32 @@ def _jsonable(value):
     raise TypeError(f"cannot fingerprint {type(value).__name__}")
 
 
+_INCLUDE = re.compile(r'^\s*include\s+"([^"]+)"', re.MULTILINE)
+
+
+def included_library(text: str) -> dict[str, str]:
+    """The lib/*.idp files a FreeFEM script includes, directly or through another one."""
+    found: dict[str, str] = {}
+    pending = _INCLUDE.findall(text)
+    while pending:
+        name = pending.pop()
+        path = LIB_DIR / name
+        if name in found or not path.is_file():
+            continue  # params.idp and system files are not ours
+        found[name] = path.read_text()
+        pending += _INCLUDE.findall(found[name])
+    return found
+
+
 def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
     """SHA-256 of everything a stage's result depends on (see the module docstring)."""
-    script = resolve_script(STAGE_MODULES[stage].SCRIPT, [case.folder])
+    script = resolve_script(STAGE_MODULES[stage].SCRIPT, [case.folder]).read_text()
     material = {
         "stage": stage, "version": __version__,
         "sections": {name: case.data.get(name) for name in STAGE_SECTIONS[stage]},
         "inputs": inputs,
-        "script": script.read_text(),
-        "library": {p.name: p.read_text() for p in sorted(LIB_DIR.glob("*.idp"))},
+        "script": script,
+        "library": included_library(script),
     }
     text = json.dumps(material, sort_keys=True, default=_jsonable)
     return hashlib.sha256(text.encode()).hexdigest()
@@ -150,6 +177,12 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
         t0 = time.monotonic()
         try:
             inputs = _hand_over(stage, results, case)
+        except NothingToDo as exc:
+            summary["stages"][stage] = {"status": "skipped", "reason": str(exc)}
+            summary["warnings"].append(f"{stage}: skipped: {exc}")
+            save()
+            echo(f"[{stage}] skipped: {exc}")
+            continue
         except HandOverError as exc:
             summary["stages"][stage] = {"status": "failed", "error": str(exc),
                                         "timings": {"total": time.monotonic() - t0}}

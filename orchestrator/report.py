@@ -183,7 +183,8 @@ TIMING_LABELS = {"mesh": "meshing (gmsh)", "prepare": "preparation", "freefem": 
 
 DAMAGE_LABELS = {0: "little or no damage", 1: "medium damage", 2: "considerable damage"}
 DAMAGE_CSS = {0: "damage0", 1: "damage1", 2: "damage2"}
-STATUS_CSS = {"done": "ok", "failed": "bad", "interrupted": "bad", "not run": "muted"}
+STATUS_CSS = {"done": "ok", "failed": "bad", "interrupted": "bad", "not run": "muted",
+              "skipped": "muted"}
 
 
 # ----------------------------------------------------------------------------- reading
@@ -546,6 +547,8 @@ def render_stage(index: int, stage: str, entry: dict, run_dir: Path, out_dir: Pa
                      'it; the run times are those of that run.</p>')
     if status == "not run":
         parts.append('<p class="muted">Listed in the case but not run in this run folder.</p>')
+    elif status == "skipped":
+        parts.append(f'<p><strong>Skipped:</strong> {esc(entry.get("reason", ""))}</p>')
     elif status != "done":
         error = entry.get("error") or ("interrupted (Ctrl-C) before it finished"
                                        if status == "interrupted" else "no error recorded")

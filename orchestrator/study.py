@@ -196,7 +196,12 @@ def format_table(runs: list[StudyRun], errors: dict) -> str:
         for n in names:
             value = r.figures.get(n)
             err = errors[n]["errors"].get(r.index)
-            cells.append("-" if value is None else f"{value:.4g} ({100 * err:.2f} %)")
+            if value is None:
+                cells.append("-")
+            elif err is None:
+                cells.append(f"{value:.4g} (-)")
+            else:
+                cells.append(f"{value:.4g} ({100 * err:.2f} %)")
         if r.status != "done":
             cells.append(r.status)
         rows.append(cells)

@@ -138,3 +138,29 @@ def test_seepage_is_reused_for_real_and_rerun_when_its_section_changes(tmp_path)
     changed = _run(path, out, stages=["seepage"])["stages"]["seepage"]
     assert not changed["reused"] and log.stat().st_mtime_ns != stamp
     assert changed["figures"]["discharge_in"] < first["figures"]["discharge_in"]
+
+
+def test_a_flow_that_never_reaches_the_building_skips_the_structure(tmp_path):
+    case = load_case(CASES / "flume-65-wall" / "case.toml")
+    missed = StageResult("propagation", tmp_path, {"arrival_time": -1.0})
+    with pytest.raises(pipeline.NothingToDo, match="did not reach the building"):
+        pipeline._hand_over("structure", {"propagation": missed}, case)
+
+
+def test_a_skipped_stage_is_recorded_as_a_result_not_a_failure(tmp_path, monkeypatch):
+    calls: list[str] = []
+    monkeypatch.setattr(pipeline, "STAGE_MODULES",
+                        {name: FakeStage(name, mod.SCRIPT, calls)
+                         for name, mod in pipeline.STAGE_MODULES.items()})
+
+    def hand_over(stage, results, case=None):
+        if stage == "structure":
+            raise pipeline.NothingToDo("the flow did not reach the building")
+        return {}
+
+    monkeypatch.setattr(pipeline, "_hand_over", hand_over)
+    summary = _run(CASES / "flume-65-wall" / "case.toml", tmp_path)
+    assert calls == ["propagation"]
+    assert summary["stages"]["structure"] == {"status": "skipped",
+                                              "reason": "the flow did not reach the building"}
+    assert any("structure: skipped" in w for w in summary["warnings"])
