@@ -6,7 +6,9 @@ that finished.
 A stage whose inputs are unchanged since it last finished in the run folder is reused, not rerun:
 its fingerprint hashes the case sections it reads, what the stages before it hand over, its
 FreeFEM script (an override in the case folder included) with the lib/*.idp files it includes,
-and the version of slidepm. ``force`` reruns it anyway.
+and the version of slidepm. ``force`` reruns it anyway. A stage with the same fingerprint finished in
+another run folder under the same output root (a variant of the case that changes only the
+building, say) is copied from there and reused the same way.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import datetime as _dt
 import hashlib
 import json
 import re
+import shutil
 import time
 from pathlib import Path
 from typing import Callable, Sequence
@@ -141,6 +144,21 @@ def _reusable(entry: dict | None, fingerprint: str) -> bool:
         and (Path(entry.get("folder", "")) / "result.json").is_file()
 
 
+def find_donor(out_root: Path, run_dir: Path, stage: str, fingerprint: str) -> dict | None:
+    """A finished run of ``stage`` with this fingerprint in another run folder under
+    ``out_root`` (e.g. the base case of a building variant), or None."""
+    for path in sorted(Path(out_root).glob("*/summary.json")):
+        if path.parent.resolve() == Path(run_dir).resolve():
+            continue
+        try:
+            entry = json.loads(path.read_text()).get("stages", {}).get(stage)
+        except (OSError, json.JSONDecodeError):
+            continue
+        if _reusable(entry, fingerprint):
+            return {**entry, "donor_run": str(path.parent)}
+    return None
+
+
 def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
              echo: Callable[[str], None] = print, make_figures: bool = True,
              force: bool = False) -> dict:
@@ -190,6 +208,15 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
             raise StageFailed(stage, str(exc), summary_path) from None
         fingerprint = stage_fingerprint(case, stage, inputs)
         before = previous_stages.get(stage)
+        donor = None if force or _reusable(before, fingerprint) else \
+            find_donor(out_root, run_dir, stage, fingerprint)
+        if donor is not None:
+            # the same stage with the same inputs ran for another case: take a copy of it
+            if folder.exists():
+                shutil.rmtree(folder)
+            shutil.copytree(donor["folder"], folder)
+            before = {**donor, "folder": str(folder), "reused_from": donor["donor_run"]}
+            before.pop("donor_run")
         if not force and _reusable(before, fingerprint):
             results[stage] = StageResult(stage, Path(before["folder"]), before.get("figures", {}),
                                          before.get("timings", {}), before.get("files", {}),
@@ -197,8 +224,9 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
             summary["stages"][stage] = {**before, "reused": True}
             summary["warnings"] += [f"{stage}: {w}" for w in before.get("warnings", [])]
             save()
+            source = f"copied from {donor['donor_run']}, " if donor is not None else ""
             echo(f"[{stage}] reused: inputs unchanged since {before.get('finished', 'its last run')} "
-                 f"({folder}; --force reruns it)")
+                 f"({source}{folder}; --force reruns it)")
             continue
         echo(f"[{stage}] running in {folder}")
 

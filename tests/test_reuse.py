@@ -164,3 +164,25 @@ def test_a_skipped_stage_is_recorded_as_a_result_not_a_failure(tmp_path, monkeyp
     assert summary["stages"]["structure"] == {"status": "skipped",
                                               "reason": "the flow did not reach the building"}
     assert any("structure: skipped" in w for w in summary["warnings"])
+
+
+def test_a_building_variant_copies_the_stages_it_shares_from_the_base_run(tmp_path, fake_chain):
+    base = _copy_case(tmp_path, "flume-65-wall")
+    shutil.copytree(CASES / "flume-65", tmp_path / "cases" / "flume-65")
+    variant = tmp_path / "cases" / "flume-65-wall-stronger" / "case.toml"
+    variant.parent.mkdir()
+    variant.write_text(base.read_text().replace('"../flume-65/case.toml"', '"../flume-65/case.toml"')
+                       .replace("yield_stress = 1.5e4", "yield_stress = 3.0e4"))
+    out = tmp_path / "runs"
+    _run(base, out)
+    fake_chain.clear()
+    summary = _run(variant, out)
+    assert fake_chain == ["structure"]
+    prop = summary["stages"]["propagation"]
+    assert prop["reused"] and prop["reused_from"] == str(out / "flume-65-wall")
+    copied = out / "flume-65-wall-stronger" / "propagation"
+    assert prop["folder"] == str(copied) and (copied / "result.json").is_file()
+    # the copy is now the variant's own: a second run reuses it in place
+    fake_chain.clear()
+    again = _run(variant, out)["stages"]["propagation"]
+    assert fake_chain == [] and again["folder"] == str(copied)

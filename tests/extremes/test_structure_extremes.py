@@ -60,10 +60,6 @@ def demand(force: float) -> dict:
     return data
 
 
-DEAD_LOAD_NAN = pytest.mark.xfail(strict=True, reason=(
-    "a building that cannot carry its own weight stops with 'Newton did not converge under the "
-    "dead loads (step 1, residual -nan)': a NaN in the message and no setting named "
-    "(structure.edp fails after one force-controlled Newton per dead-load step)"))
 IMPACT_NAN = pytest.mark.xfail(strict=True, reason=(
     "a NaN in a Newton iterate of an impact step (plane stress, yield 1.6 MPa, 40 load steps, "
     "step 2) aborts FreeFEM inside the residual's int2d ('-nan != -nan ... Exec error : In "
@@ -78,7 +74,7 @@ VARIANTS = {
     "yield stress 1.6 MPa (yields under dead load)": (material(yield_stress=1.6e6), False,
                                                       (IMPACT_NAN,)),
     "tiny yield stress 0.02 MPa (cannot carry its own weight)": (
-        material(yield_stress=2.0e4), True, (DEAD_LOAD_NAN,)),
+        material(yield_stress=2.0e4), True, ()),
     "load 40 x capacity (1e7 N/m)": (demand(1.0e7), True, ()),
 }
 
