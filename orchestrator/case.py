@@ -514,6 +514,7 @@ class Case:
     path: Path  # the case file
     name: str  # the case's folder-safe name (file stem)
     data: dict[str, Any]  # validated sections with defaults filled
+    overrides: list[str] = field(default_factory=list)  # the --set texts applied, in order
 
     @property
     def folder(self) -> Path:
@@ -572,7 +573,8 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
         _check_propagation(data, fname, problems)
     if problems:
         raise CaseError(problems)
-    return Case(path, _safe_name(path.stem if path.stem != "case" else path.parent.name), data)
+    return Case(path, _safe_name(path.stem if path.stem != "case" else path.parent.name), data,
+                list(overrides))
 
 
 def _read_toml(path: Path) -> dict:

@@ -173,7 +173,8 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
     run_dir.mkdir(parents=True, exist_ok=True)
     summary_path = run_dir / "summary.json"
     summary = {"case": case.name, "case_file": str(case.path), "slidepm_version": __version__,
-               "started": _now(), "stages": {}, "warnings": []}
+               "overrides": list(case.overrides), "started": _now(), "stages": {},
+               "warnings": []}
     previous_stages: dict = {}
     if summary_path.is_file():
         try:

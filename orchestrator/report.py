@@ -788,6 +788,17 @@ def render_report(run_dir: Path, output: Path | None = None) -> tuple[str, list[
                          f'<pre class="case">{esc(text)}</pre>')
     if not case_html:
         case_html.append('<p class="muted">The case file was not found.</p>')
+    overrides = summary.get("overrides")
+    if overrides:
+        overrides_html = ("<p><strong>Overrides given on the command line</strong> "
+                          "(<code>--set</code>, applied over the file below):</p><ul>"
+                          + "".join(f"<li><code>{esc(o)}</code></li>" for o in overrides)
+                          + "</ul>")
+    elif overrides is None:
+        overrides_html = ('<p class="muted">This run folder does not record <code>--set</code> '
+                          "overrides (written by an older slidepm).</p>")
+    else:
+        overrides_html = '<p class="muted">No <code>--set</code> overrides.</p>'
 
     embedded = [f for f in figures if f.data_uri]
     file_list = "".join(f'<li><a class="file" href="{esc(relative_link(f.path, out_dir))}">'
@@ -821,9 +832,8 @@ def render_report(run_dir: Path, output: Path | None = None) -> tuple[str, list[
 {warn_html}
 </section>
 <section class="stage" id="case"><h2>Case file</h2>
-<p class="muted">As on disk when this report was written (with the files it extends);
-<code>--set</code> overrides given to <code>slidepm run</code> are not recorded in the run
-folder.</p>
+<p class="muted">As on disk when this report was written (with the files it extends).</p>
+{overrides_html}
 {''.join(case_html)}
 </section>
 <footer>

@@ -272,3 +272,29 @@ def test_cli_report_by_case_name(tmp_path, full_run):
     assert (full_run / "report.html").is_file()
     proc = slidepm("report", "nobody", cwd=tmp_path)
     assert proc.returncode == 2 and "runs/nobody" in proc.stderr
+
+
+def test_command_line_overrides_are_shown_escaped(full_run):
+    summary_path = full_run / "summary.json"
+    summary = json.loads(summary_path.read_text())
+    summary["overrides"] = ["seepage.table_depth=2.0", "case.title=<b>x</b>"]
+    summary_path.write_text(json.dumps(summary))
+    page, _ = report.render_report(full_run)
+    assert "<code>seepage.table_depth=2.0</code>" in page
+    assert "<code>case.title=&lt;b&gt;x&lt;/b&gt;</code>" in page
+    summary["overrides"] = []
+    summary_path.write_text(json.dumps(summary))
+    assert "No <code>--set</code> overrides." in report.render_report(full_run)[0]
+
+
+def test_the_pipeline_records_the_overrides(tmp_path):
+    from orchestrator.case import load_case
+    from orchestrator.pipeline import run_case
+
+    case = load_case(Path(__file__).parent.parent / "cases" / "demo" / "case.toml",
+                     ["seepage.recharge=3e-7"])
+    summary = run_case(case, tmp_path, stages=["seepage"], echo=lambda _: None,
+                       make_figures=False)
+    assert summary["overrides"] == ["seepage.recharge=3e-7"]
+    assert json.loads((tmp_path / "demo" / "summary.json").read_text())["overrides"] == \
+        ["seepage.recharge=3e-7"]
