@@ -91,6 +91,13 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
                             "in this run folder: run it too or give structure.load.pressure")
     if stage == "structure" and "propagation" in results:
         prop = results["propagation"]
+        if prop.figures.get("arrival_time", -1) < 0 \
+                and not prop.figures.get("checks", {}).get("completed", True):
+            raise HandOverError(
+                f"the flow had not reached the building when the propagation stopped at "
+                f"t = {prop.figures.get('t_end', 0):.4g} s, before propagation.end_time "
+                f"({prop.figures.get('stop_reason', '')}): raise run.time_limit or coarsen "
+                "propagation.mesh_size, and rerun")
         if prop.figures.get("arrival_time", -1) < 0:
             raise NothingToDo("the flow did not reach the building's wall within "
                               "propagation.end_time: no impact load, the building is not hit "

@@ -186,3 +186,12 @@ def test_a_building_variant_copies_the_stages_it_shares_from_the_base_run(tmp_pa
     fake_chain.clear()
     again = _run(variant, out)["stages"]["propagation"]
     assert fake_chain == [] and again["folder"] == str(copied)
+
+
+def test_a_flow_cut_short_before_arrival_is_a_failed_hand_over_not_a_miss(tmp_path):
+    case = load_case(CASES / "flume-65-wall" / "case.toml")
+    cut = StageResult("propagation", tmp_path, {
+        "arrival_time": -1.0, "t_end": 96.9, "checks": {"completed": False},
+        "stop_reason": "wall-clock limit propWallTimeLimit = 2160 s reached at t = 96.9 s"})
+    with pytest.raises(pipeline.HandOverError, match="raise run.time_limit"):
+        pipeline._hand_over("structure", {"propagation": cut}, case)
