@@ -98,6 +98,12 @@ def run_sweep(work: Path, angles, timeout: float = 300.0, **case) -> list:
     return rows
 
 
+def checks_text(r: dict) -> str:
+    """'ok', or the names of the run checks that failed."""
+    bad = [k for k, v in r["checks"].items() if not v]
+    return "ok" if not bad else "FAILED " + ",".join(bad)
+
+
 def print_table(rows) -> None:
     print(f"{'angle':>5} {'mu':>5} {'beta':>5} {'peak':>7} {'peak_w':>7} {'t_peak':>6} {'arrive':>6} "
           f"{'resid':>6} {'hydro':>6} {'mass err':>9} {'vol corr':>9} {'in':>3} {'run s':>6} checks")
@@ -105,12 +111,11 @@ def print_table(rows) -> None:
         if r is None:
             print(f"{ang:5.0f}   failed")
             continue
-        bad = [k for k, v in r["checks"].items() if not v]
         print(f"{ang:5.0f} {r['mu']:5.1f} {r['beta']:5.0f} {r['peak_impact_force']:7.1f} "
               f"{r['peak_impact_force_windowed']:7.1f} {r['peak_time']:6.3f} {r['arrival_time']:6.3f} "
               f"{r['residual_force']:6.1f} {r['hydrostatic']:6.1f} {r['mass_error']:+9.2e} "
               f"{r['volume_correction_total']:+9.2e} {r['nodes_inside_max']:3d} {r['wall_time']:6.1f} "
-              f"{'ok' if not bad else 'FAILED ' + ','.join(bad)}"
+              f"{checks_text(r)}"
               + (f" ({r['error']})" if r.get("error") else ""))
 
 

@@ -45,11 +45,10 @@ def main(argv=None) -> int:
         if r is None:
             print(f"{h:5.3f} {dt:7.4f} failed")
             continue
-        bad = [k for k, v in r["checks"].items() if not v]
         print(f"{h:5.3f} {dt:7.4f} {r['peak_impact_force']:7.1f} {r['peak_impact_force_windowed']:7.1f} "
               f"{r['arrival_time']:6.3f} {r['residual_force']:6.1f} {r['hydrostatic']:6.1f} "
               f"{r['mass_error']:+9.2e} {r['volume_correction_total']:+9.2e} {r['steps']:5d} "
-              f"{r['dt_min']:8.2e} {r['wall_time']:6.1f} {'ok' if not bad else 'FAILED ' + ','.join(bad)}")
+              f"{r['dt_min']:8.2e} {r['wall_time']:6.1f} {bench.checks_text(r)}")
     return 0 if all(r is not None and r["checks"]["ok"] for _, _, r in rows) else 1
 
 

@@ -257,6 +257,7 @@ def run_script(
     workdir.mkdir(parents=True, exist_ok=True)
     executable = find_freefem()
     source = resolve_script(script_name, override_dirs)
+    (workdir / "result.json").unlink(missing_ok=True)  # never read an earlier run's result
     target = workdir / script_name
     shutil.copy2(source, target)
     _copy_library(workdir)

@@ -112,3 +112,15 @@ def test_cli_validate_prints_messages_not_traceback(tmp_path):
     assert proc.returncode == 2
     assert "Traceback" not in proc.stderr
     assert "seepage.table_dept" in proc.stderr and "did you mean 'table_depth'" in proc.stderr
+
+
+def test_a_ground_slip_without_the_slip_condition_names_the_fix():
+    from conftest import CASES
+
+    with pytest.raises(CaseError) as info:
+        load_case(CASES / "demo-scene" / "case.toml", ['propagation.ground_condition="frictional"'])
+    text = str(info.value)
+    assert "propagation.ground_slip" in text and 'ground_condition = "slip"' in text
+    with pytest.raises(CaseError) as info:
+        load_case(CASES / "demo-scene" / "case.toml", ['propagation.ground_condition="ice"'])
+    assert "propagation.ground_condition" in str(info.value)

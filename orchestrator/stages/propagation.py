@@ -90,7 +90,7 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
     t0 = time.monotonic()
     mu, calibration = viscosity(case, mass)
     params = propagation_params(case, mass, lines, mu)
-    for stale in ("result.json", "pressure_at_windowed_peak.csv", "wall_pressure.csv"):
+    for stale in ("pressure_at_windowed_peak.csv", "wall_pressure.csv"):
         (folder / stale).unlink(missing_ok=True)  # a rerun must not hand on an older run's load
     freefem.write_params(folder / "params.idp", params, header=f"stage propagation of case {case.name}")
     t_prep = time.monotonic() - t0
