@@ -202,8 +202,14 @@ def test_propagation_extreme_finishes_with_checks_or_says_why(name, tmp_path):
         if not fig["checks"]["completed"]:
             assert fig["stop_reason"], "stopped early without a reason"
     if name.startswith("time step"):
-        # the automatic limit caps the step far below the requested 0.5 s
-        assert fig["dt_max"] < 0.01, fig["dt_max"]
+        # the automatic limit caps the step far below the requested 0.5 s, and no node travels
+        # more than 1.5 x move_fraction of its element (the redo threshold) in a step; the
+        # longest edge stays below 2 h (the remeshing's stretch trigger)
+        assert fig["dt_max"] < 0.1, fig["dt_max"]
+        hist = read_columns(folder / "force.csv")
+        prop = case.section("propagation")
+        travel = hist["max_speed"] * hist["dt"]
+        assert travel.max() <= 1.5 * prop["move_fraction"] * 2 * prop["mesh_size"], travel.max()
     if "drag 1e9" in name:
         # K' = 1e9 kg/(m3 s) ties the phases: one velocity
         last = sorted(folder.glob("flow_*.vtu"))[-1]
@@ -212,16 +218,43 @@ def test_propagation_extreme_finishes_with_checks_or_says_why(name, tmp_path):
         assert np.abs(vs - vf).max() <= 1e-2 * np.abs(vs).max()
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "the time stepping does not converge as dt -> 0: between steps only the vertex (P1) "
-    "velocities are kept and the P1b bubble of v^n is dropped (docs/propagation-solver.md, "
-    "Method), so rho/dt damps the bubble and small steps tend to the locking P1/P1 element; "
-    "arrival 0.84 s at the default 0.005 s, 1.01 s at 0.001 s, 1.33 s at 0.0005 s, 1.12 s with "
-    "the 0.5 s request capped to 0.0003-0.0017 s (windowed peak 102 -> 55 N/m); with the bubble "
-    "kept between steps (a local experiment): 0.79, 0.82, 0.88 and 0.82 s"))
+def _max_speed_at(folder, t_probe):
+    cols = read_columns(folder / "force.csv")
+    i = min(int(np.searchsorted(cols["t"], t_probe - 1e-9)), len(cols["t"]) - 1)
+    assert abs(cols["t"][i] - t_probe) < 1e-6, cols["t"][-3:]
+    return float(cols["max_speed"][i])
+
+
+def test_time_stepping_converges(tmp_path):
+    """Backward Euler is first order: the error shrinks in proportion to dt. The largest speed
+    at t = 0.1 s (before any contact with the wall or remesh) for dt = 0.005, 0.001 and
+    0.00025 s: the change between the two finer steps is (0.001 - 0.00025) /
+    (0.005 - 0.001) = 0.19 of the change between the two coarser ones, for a first-order
+    scheme. Measured 0.8189, 0.8242, 0.8252 m/s (ratio 0.19). Before the inertia was lumped the
+    bubble of v^n was dropped between steps and the speeds moved away: 0.816, 0.789, 0.728 m/s
+    (ratio 2.3; docs/propagation-solver.md, Method)."""
+    speeds = []
+    for dt in (0.005, 0.001, 0.00025):
+        folder = tmp_path / f"dt{dt}"
+        data = variant(time_step=dt, end_time=0.1)
+        result = propagation.run(load_case(write_case(folder, data)), folder / "propagation")
+        assert result.figures["checks"]["ok"], result.figures["checks"]
+        speeds.append(_max_speed_at(folder / "propagation", 0.1))
+    coarse, fine = speeds[1] - speeds[0], speeds[2] - speeds[1]
+    assert abs(coarse) > 0, speeds
+    assert 0.0 <= fine / coarse <= 0.35, speeds       # first order: 0.19
+    assert abs(fine) / speeds[2] < 0.005, speeds
+
+
 def test_time_step_far_beyond_the_limit_gives_the_default_step_answer(tmp_path):
     """The automatic limit makes a too-large time step safe: the run gives the answer of a run
-    at the default step, within the time-discretisation error of the default step."""
+    at the default step, within the time-discretisation error of the default step.
+
+    Tolerances: arrival 10 %, residual force 5 % (both converge with dt: arrival 0.797, 0.792,
+    0.810, 0.818 s and residual 48.3, 50.7, 51.0, 51.3 N/m at dt = 0.005, 0.0025, 0.001,
+    0.0005 s). The windowed peak (0.05 s window) is the impulse of the first nodes stopped by
+    the wall plus later single-node contact spikes, and it scatters over the same four steps
+    between 113 and 158 N/m without a trend: it is compared within 40 %, the measured spread."""
     capped, _, _ = run_variant("time step 0.5 s (100 x the default)", tmp_path / "capped")
     assert capped is not None
     data = variant()
@@ -229,9 +262,11 @@ def test_time_step_far_beyond_the_limit_gives_the_default_step_answer(tmp_path):
                           tmp_path / "default" / "propagation").figures
     assert ref["checks"]["ok"]
     got = capped.figures
+    assert got["checks"]["ok"], got["checks"]
     assert got["arrival_time"] == pytest.approx(ref["arrival_time"], rel=0.10)
+    assert got["residual_force"] == pytest.approx(ref["residual_force"], rel=0.05)
     assert got["peak_impact_force_windowed"] == pytest.approx(ref["peak_impact_force_windowed"],
-                                                              rel=0.25)
+                                                              rel=0.40)
 
 
 @pytest.mark.parametrize("angle", [45, 50, 55, 60, 65])
