@@ -230,9 +230,9 @@ def test_time_stepping_converges(tmp_path):
     at t = 0.1 s (before any contact with the wall or remesh) for dt = 0.005, 0.001 and
     0.00025 s: the change between the two finer steps is (0.001 - 0.00025) /
     (0.005 - 0.001) = 0.19 of the change between the two coarser ones, for a first-order
-    scheme. Measured 0.8189, 0.8242, 0.8252 m/s (ratio 0.19). Before the inertia was lumped the
-    bubble of v^n was dropped between steps and the speeds moved away: 0.816, 0.789, 0.728 m/s
-    (ratio 2.3; docs/propagation-solver.md, Method)."""
+    scheme. Measured 0.8155, 0.8202, 0.8211 m/s (ratio 0.19). With the consistent mass alone
+    (bubble of v^n dropped, rho/dt on the bubble) the speeds moved away: 0.816, 0.789,
+    0.728 m/s (ratio 2.3; docs/propagation-solver.md, Method)."""
     speeds = []
     for dt in (0.005, 0.001, 0.00025):
         folder = tmp_path / f"dt{dt}"
@@ -250,11 +250,11 @@ def test_time_step_far_beyond_the_limit_gives_the_default_step_answer(tmp_path):
     """The automatic limit makes a too-large time step safe: the run gives the answer of a run
     at the default step, within the time-discretisation error of the default step.
 
-    Tolerances: arrival 10 %, residual force 5 % (both converge with dt: arrival 0.797, 0.792,
-    0.810, 0.818 s and residual 48.3, 50.7, 51.0, 51.3 N/m at dt = 0.005, 0.0025, 0.001,
+    Tolerances: arrival 10 %, residual force 5 % (both converge with dt: arrival 0.800, 0.805,
+    0.817, 0.822 s and residual 48.2, 50.6, 51.1, 50.2 N/m at dt = 0.005, 0.0025, 0.001,
     0.0005 s). The windowed peak (0.05 s window) is the impulse of the first nodes stopped by
     the wall plus later single-node contact spikes, and it scatters over the same four steps
-    between 113 and 158 N/m without a trend: it is compared within 40 %, the measured spread."""
+    between 110 and 154 N/m without a trend: it is compared within 40 %, the measured spread."""
     capped, _, _ = run_variant("time step 0.5 s (100 x the default)", tmp_path / "capped")
     assert capped is not None
     data = variant()
