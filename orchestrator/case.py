@@ -542,6 +542,34 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return [p for p in path.strip().split(".") if p], value
 
 
+def toml_value(value: Any) -> str:
+    """A Python value (number, bool, string, list, dict) as TOML value text, the inverse of
+    what :func:`parse_override` reads."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, float)):
+        if isinstance(value, float) and not math.isfinite(value):
+            return "nan" if math.isnan(value) else ("inf" if value > 0 else "-inf")
+        return repr(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(toml_value(item) for item in value) + "]"
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_toml_key(key)} = {toml_value(item)}"
+                               for key, item in value.items()) + "}"
+    raise TypeError(f"no TOML text for {value!r}")
+
+
+def _toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(str(key))
+
+
+def override_texts(settings: dict[str, Any]) -> list[str]:
+    """``section.key=value`` texts (the ``--set`` form) for a mapping of dotted keys to values."""
+    return [f"{key}={toml_value(value)}" for key, value in settings.items()]
+
+
 def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
     """Read, complete and validate a case file; raise :class:`CaseError` with every problem."""
     path = Path(path)

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from .case import CaseError, Problem, load_case, parse_override
+from .case import CaseError, Problem, load_case, override_texts, parse_override
 
 #: The figures a study follows, per stage (scalars only).
 KEY_FIGURES = {
@@ -60,7 +60,7 @@ def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = ())
         grid[key.strip()] = values
     # Validate every combination before anything runs.
     for combo in itertools.product(*grid.values()):
-        load_case(case_path, [*fixed, *(f"{k}={json.dumps(v)}" for k, v in zip(grid, combo))])
+        load_case(case_path, [*fixed, *override_texts(dict(zip(grid, combo)))])
     return grid
 
 
@@ -97,7 +97,7 @@ def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 
     out.mkdir(parents=True, exist_ok=True)
     with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
         futures = {pool.submit(_run_one, str(case_path),
-                               [*fixed, *(f"{k}={json.dumps(v)}" for k, v in run.settings.items())],
+                               [*fixed, *override_texts(run.settings)],
                                str(out), run.index): run for run in runs}
         for future, run in futures.items():
             result = future.result()

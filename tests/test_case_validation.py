@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from orchestrator.case import CaseError, load_case
+from orchestrator.case import CaseError, load_case, override_texts, parse_override
 
 GOOD = """
 [case]
@@ -103,6 +103,14 @@ def test_override_from_command_line_is_validated(tmp_path):
     with pytest.raises(CaseError) as info:
         load_case(path, ["seepage.table_depth=-1"])
     assert "seepage.table_depth" in str(info.value)
+
+
+@pytest.mark.parametrize("value", [
+    3, -2.5e-05, True, "slip", 'a "quoted" \\ path', [[255, 8], [275.5, 5]],
+    [{"box": [15, 6, 45, 24], "size": 0.5}], float("inf")])
+def test_override_texts_read_back_as_the_same_value(value):
+    (text,) = override_texts({"slope.key": value})
+    assert parse_override(text) == (["slope", "key"], value)
 
 
 def test_cli_validate_prints_messages_not_traceback(tmp_path):

@@ -10,7 +10,7 @@ import json
 
 import pytest
 
-from orchestrator.case import load_case
+from orchestrator.case import load_case, override_texts
 from orchestrator.pipeline import run_case
 
 from conftest import CASES
@@ -42,7 +42,7 @@ def runs_root(tmp_path_factory):
 def test_reference_case(name, variant, runs_root):
     reference = json.loads((CASES / name / "reference.json").read_text())
     expected = reference if variant == "full" else reference["coarse"]
-    settings = [f"{key}={json.dumps(value)}" for key, value in expected.get("set", {}).items()]
+    settings = override_texts(expected.get("set", {}))
     case = load_case(CASES / name / "case.toml", settings)
     summary = run_case(case, runs_root / variant, echo=lambda _: None, make_figures=False)
     failures = []

@@ -24,13 +24,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from orchestrator.case import load_case  # noqa: E402
+from orchestrator.case import load_case, override_texts  # noqa: E402
 from orchestrator.pipeline import run_case  # noqa: E402
 
 
 def overrides(spec: dict) -> list[str]:
     """The --set texts of a reference variant (reference.json: coarse.set)."""
-    return [f"{key}={json.dumps(value)}" for key, value in spec.get("set", {}).items()]
+    return override_texts(spec.get("set", {}))
 
 
 def record(name: str, out_root: Path, coarse: bool) -> None:
