@@ -378,6 +378,13 @@ SCHEMA: dict[str, Section] = {
                           choices=("boundary", "hybrid", "retriangulate", "adapt", "none")),
             "volume_correction": Key("bool", "Restore the area by moving free-surface nodes "
                                      "along their normals (logged).", default=True),
+            "area_predictor": Key("bool", "Give the continuity equation the right-hand side "
+                                  "-dt det(grad v) of the last step, which cancels the area "
+                                  "drift of the explicit vertex move (second order per step); "
+                                  "off by default: it removes a -1 % drift of the flumes that "
+                                  "offsets the +2 % of the contact corrections, which then "
+                                  "exceed correction_limit (docs/propagation-solver.md).",
+                                  default=False),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,
                                     low=0.0, low_open=True, high=1.0),

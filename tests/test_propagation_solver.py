@@ -36,6 +36,23 @@ def test_settled_column_gives_hydrostatic_wall_force_within_3_percent(tmp_path):
     assert force["t"][-1] == pytest.approx(2.0)
 
 
+def test_area_predictor_cancels_the_drift_of_the_vertex_move(tmp_path):
+    """Moving the vertices by dt v changes the area by dt^2 int det(grad v) even when v is
+    discretely divergence-free: a slumping column (the settling box, first 0.4 s) loses 0.15 %
+    in its moves. With the continuity right-hand side -dt det(grad v^n) (propAreaPredictor) the
+    loss is third order per step: measured 0.002 %, and the raw drift of all operations drops
+    from 0.25 % to 0.02 %."""
+    runs = {pred: run_propagation(tmp_path / str(pred),
+                                  settling_box(t_end=0.4, dt=0.01, propAreaPredictor=pred),
+                                  timeout=240)
+            for pred in (False, True)}
+    move = {pred: r["area_budget"]["move"] / r["area_initial"] for pred, r in runs.items()}
+    assert move[False] < -1e-3
+    assert abs(move[True]) < 0.05 * abs(move[False])
+    assert abs(runs[True]["raw_mass_drift"]) < 1e-3
+    assert abs(runs[True]["mass_error"]) < 1e-6
+
+
 def test_film_on_incline_surface_velocity_within_5_percent(tmp_path):
     """Steady Stokes solve (propSteady) of a thin layer on a frictional skew line (30 deg):
     surface velocity g sin(a) d^2 / (2 nu) and the half-parabola profile, away from the ends."""

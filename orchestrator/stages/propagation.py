@@ -71,6 +71,7 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propPenalty": 1.0e6, "propRemeshMode": REMESH_CODES[prop["remesh"]], "propMinQual": 0.3,
         "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3,
         "propVolumeCorrection": bool(prop["volume_correction"]),
+        "propAreaPredictor": bool(prop["area_predictor"]),
         "propCorrMaxTotal": float(prop["correction_limit"]),
         "propWallTimeLimit": 0.9 * float(case.section("run")["time_limit"]),
         "propForceWindow": float(prop["force_window"]),

@@ -24,6 +24,8 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import Point, Polygon
 
+from orchestrator.case import toml_value
+
 #: set SLIDEPM_EXTREMES_LOG=FILE to log every run's outcome (variant, outcome, time) as JSON lines
 OUTCOMES = os.environ.get("SLIDEPM_EXTREMES_LOG")
 
@@ -35,22 +37,6 @@ BLOCK_H, DESIGN_PATH, T_ARRIVAL = 0.1, 1.8, 1.0
 # ---------------------------------------------------------------------------------------------
 # TOML
 # ---------------------------------------------------------------------------------------------
-def _value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, int):
-        return str(v)
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            raise ValueError(f"TOML has no {v}")
-        return repr(v)
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_value(x) for x in v) + "]"
-    raise TypeError(f"no TOML for {type(v).__name__}")
-
-
 def _is_table_array(v) -> bool:
     return isinstance(v, list) and bool(v) and all(isinstance(x, dict) for x in v)
 
@@ -59,7 +45,7 @@ def _table(data: dict, name: str, header: str, out: list[str]) -> None:
     out.append(f"{header}{name}{header.replace('[', ']')}" if name else "")
     for k, v in data.items():
         if not isinstance(v, dict) and not _is_table_array(v):
-            out.append(f"{k} = {_value(v)}")
+            out.append(f"{k} = {toml_value(v)}")
     for k, v in data.items():
         if isinstance(v, dict):
             _table(v, f"{name}.{k}" if name else k, "[", out)
