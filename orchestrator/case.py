@@ -274,6 +274,15 @@ SCHEMA: dict[str, Section] = {
                                low=0, high=30),
             "max_steps": Key("int", "Cap on the number of deformation analyses.", default=200,
                              low=1, high=100000),
+            "adapt_passes": Key("int", "Adaptive refinement along the failure zone: re-run the "
+                                "analysis this many times, each on a mesh refined within "
+                                "adapt_width of the failure surface of the run before (0: none).",
+                                default=0, low=0, high=10),
+            "adapt_size": Key("float", "Element size along the failure surface in the adaptive "
+                              "passes; 0: mesh_size / 4.", unit="m", default=0.0, low=0.0),
+            "adapt_width": Key("float", "Distance from the failure surface within which the "
+                               "adaptive passes use adapt_size (the size then grows by 0.5 m "
+                               "per m); 0: 2 x mesh_size.", unit="m", default=0.0, low=0.0),
             "jump_threshold": Key("float", "Nodes whose displacement jump between the last "
                                   "converged and the first diverged step exceeds this belong to "
                                   "the triggered mass (relative to the 99th percentile of the "

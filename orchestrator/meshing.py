@@ -13,7 +13,7 @@ from typing import Callable, Sequence
 
 import numpy as np
 import shapely
-from shapely.geometry import Point, Polygon
+from shapely.geometry import LineString, Point, Polygon
 
 Coordinates = Sequence[Sequence[float]]
 
@@ -29,6 +29,17 @@ class Refinement:
 
     box: tuple[float, float, float, float]
     size: float
+
+
+@dataclass(frozen=True)
+class RefineBand:
+    """Element size ``size`` [m] within ``width`` [m] of the polyline ``line`` ([[x, y], ...],
+    m), growing by ``growth`` m per m of distance beyond it (up to the global size)."""
+
+    line: tuple[tuple[float, float], ...]
+    size: float
+    width: float
+    growth: float = 0.5
 
 
 @dataclass
@@ -69,10 +80,11 @@ def mesh_regions(
     classify: Classifier,
     refinements: Sequence[Refinement] = (),
     label_names: dict[int, str] | None = None,
+    bands: Sequence[RefineBand] = (),
 ) -> MeshInfo:
     """Mesh the polygons ``regions`` (each a list of (x, y) in m, not repeated at the end) into
-    one conforming triangular mesh with global element size ``size`` [m] and local
-    ``refinements``; write MSH 2.2 to ``path``."""
+    one conforming triangular mesh with global element size ``size`` [m], local box
+    ``refinements`` and refined ``bands`` along polylines; write MSH 2.2 to ``path``."""
     import gmsh  # imported here so that `slidepm validate` never needs it
 
     path = Path(path)
@@ -144,8 +156,17 @@ def mesh_regions(
             gmsh.model.mesh.field.setNumbers(fmin, "FieldsList", fields)
             gmsh.model.mesh.field.setAsBackgroundMesh(fmin)
             gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+        if bands:
+            lines = [(LineString(b.line), b) for b in bands]
+
+            def band_size(dim, tag, x, y, z, lc):
+                return min([lc] + [b.size + b.growth * max(0.0, line.distance(Point(x, y)) - b.width)
+                                   for line, b in lines])
+
+            gmsh.model.mesh.setSizeCallback(band_size)
         gmsh.option.setNumber("Mesh.MeshSizeMax", size)
-        gmsh.option.setNumber("Mesh.MeshSizeMin", min([size] + [r.size for r in refinements]) / 4)
+        gmsh.option.setNumber("Mesh.MeshSizeMin",
+                              min([size] + [r.size for r in refinements] + [b.size for b in bands]) / 4)
         gmsh.option.setNumber("Mesh.CharacteristicLengthFromPoints", 0 if fields else 1)
         for _, tag in gmsh.model.getEntities(0):
             gmsh.model.mesh.setSize([(0, tag)], size)

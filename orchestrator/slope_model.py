@@ -2,20 +2,24 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Sequence
 
 from . import freefem, meshing
 from .case import Case, slope_outline, table_levels
 
 
-def mesh_slope(case: Case, folder: Path) -> meshing.MeshInfo:
-    """Mesh the layers: regions 1..n in case order, curves 1 ground, 2 base, 3 left, 4 right."""
+def mesh_slope(case: Case, folder: Path,
+               bands: Sequence[meshing.RefineBand] = ()) -> meshing.MeshInfo:
+    """Mesh the layers: regions 1..n in case order, curves 1 ground, 2 base, 3 left, 4 right;
+    ``bands``: refinement along polylines (the adaptive passes of the slope stage)."""
     slope = case.section("slope")
     outline = slope_outline(case.data)
     tol = 1e-6 * max(outline.bounds[2] - outline.bounds[0], outline.bounds[3] - outline.bounds[1])
     refinements = [meshing.Refinement(tuple(r["box"]), r["size"]) for r in slope["refine"]]
     return meshing.mesh_regions(
         [layer["polygon"] for layer in slope["layers"]], folder / "mesh.msh", slope["mesh_size"],
-        meshing.slope_classifier(outline.bounds, tol), refinements, meshing.SLOPE_LABEL_NAMES)
+        meshing.slope_classifier(outline.bounds, tol), refinements, meshing.SLOPE_LABEL_NAMES,
+        bands)
 
 
 def seepage_params(case: Case) -> dict[str, freefem.ParamValue]:

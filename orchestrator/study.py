@@ -30,8 +30,8 @@ KEY_FIGURES = {
 }
 
 #: Keys whose smaller value means a finer discretisation (the refinement direction).
-REFINING_KEYS = ("mesh_size", "size", "water_rise_step", "water_rise_tolerance", "srf_step",
-                 "srf_tolerance", "tolerance", "dt", "time_step")
+REFINING_KEYS = ("mesh_size", "size", "adapt_size", "water_rise_step", "water_rise_tolerance",
+                 "srf_step", "srf_tolerance", "tolerance", "dt", "time_step")
 
 
 @dataclass

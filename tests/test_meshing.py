@@ -66,3 +66,27 @@ def test_box_refinement_makes_smaller_elements_only_there(tmp_path):
     far = centroids[:, 0] < 5
     assert np.median(longest[inside]) < 0.8
     assert np.median(longest[far]) > 1.5
+
+
+def test_band_refinement_follows_the_polyline(tmp_path):
+    """A refined band along a polyline (the slope stage's adaptive passes): small elements within
+    its width, the global size far from it, a graded transition, regions and labels unchanged."""
+    line = ((10.0, 12.0), (30.0, 6.0), (50.0, 12.0))
+    band = meshing.RefineBand(line, size=0.4, width=1.5)
+    bounds = (0.0, 0.0, 60.0, 24.0)
+    info = meshing.mesh_regions(LAYERS, tmp_path / "mesh.msh", 2.0,
+                                meshing.slope_classifier(bounds, 1e-6), (),
+                                meshing.SLOPE_LABEL_NAMES, [band])
+    assert info.region_areas[1] == pytest.approx(Polygon(LAYERS[0]).area, rel=1e-9)
+    msh = meshio.read(info.path)
+    tris = np.vstack([c.data for c in msh.cells if c.type == "triangle"])
+    pts = msh.points[:, :2]
+    centroids = pts[tris].mean(axis=1)
+    longest = np.max([np.linalg.norm(pts[tris[:, i]] - pts[tris[:, (i + 1) % 3]], axis=1)
+                      for i in range(3)], axis=0)
+    from shapely.geometry import LineString, Point
+    distance = np.array([LineString(line).distance(Point(c)) for c in centroids])
+    assert np.median(longest[distance < 1.0]) < 1.3 * 0.4
+    assert np.median(longest[distance > 6.0]) > 1.5
+    graded = (distance > 2.5) & (distance < 3.5)   # 0.4 + 0.5 * (3 - 1.5) = 1.15 m
+    assert 0.7 < np.median(longest[graded]) < 1.6

@@ -2,8 +2,12 @@
 its triggered mass is the clipped hull of the displacement jump."""
 from __future__ import annotations
 
+import json
+
+import meshio
+import numpy as np
 import pytest
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, MultiLineString, Point, Polygon
 
 from orchestrator.case import load_case, slope_outline
 from orchestrator.stages import slope
@@ -40,3 +44,33 @@ def test_triggered_mass_lies_in_the_cover_and_shrinks_with_the_threshold(demo_sl
     assert all(a >= b for a, b in zip(areas, areas[1:]))
     # Bounded above by the ground surface and below by a failure surface.
     assert fig["ground_surface_part"] and fig["failure_surface"]
+
+
+def test_adaptive_pass_refines_along_the_failure_surface(tmp_path):
+    """slope.adapt_passes = 1 on the 2:1 slope: the second analysis runs on a mesh refined
+    within adapt_width of the first one's failure surface; the first is kept in pass-0/, the
+    history records both. Coarse P2 meshes are too stiff in the shear band, so the refined
+    mesh fails with the table deeper (docs/slope-solver.md, Mesh refinement)."""
+    case = load_case(CASES / "slope-2to1" / "case.toml",
+                     ["slope.mesh_size=3.0", "slope.adapt_passes=1", "slope.adapt_size=1.0",
+                      "slope.adapt_width=2.0", "slope.water_rise_tolerance=0.05"])
+    result = slope.run(case, tmp_path / "slope")
+    first, second = result.figures["adapt_history"]
+    assert (first["pass"], second["pass"]) == (0, 1) and second["band_size"] == 1.0
+    assert second["n_triangles"] > 1.5 * first["n_triangles"]
+    assert second["critical_water_depth"] > first["critical_water_depth"] + 0.1
+    assert result.figures["critical_water_depth"] == second["critical_water_depth"]
+    kept = tmp_path / "slope" / "pass-0"
+    first_surface = json.loads((kept / "result.json").read_text())
+    assert first_surface["n_triangles"] == first["n_triangles"]
+    msh = meshio.read(tmp_path / "slope" / "mesh.msh")
+    tris = np.vstack([c.data for c in msh.cells if c.type == "triangle"])
+    pts = msh.points[:, :2]
+    longest = np.max([np.linalg.norm(pts[tris[:, i]] - pts[tris[:, (i + 1) % 3]], axis=1)
+                      for i in range(3)], axis=0)
+    surface = slope.triggered_figures(case, *slope.read_jump(kept))["failure_surface"]
+    lines = MultiLineString([LineString(part) for part in surface])
+    centroids = pts[tris].mean(axis=1)
+    distance = np.array([lines.distance(Point(c)) for c in centroids])
+    assert np.median(longest[distance < 1.0]) < 1.3 * 1.0
+    assert np.median(longest[distance > 8.0]) > 2.0

@@ -7,16 +7,23 @@ and the first diverged step exceeds the threshold, clipped to the soil. Result f
 analysis_mode, failed, critical_water_depth [m] (bracket *_converged / *_diverged) or
 factor_of_safety [-] (bracket), triggered_area [m2 per m], triggered_polygon [[x, y], ...] [m],
 ground_surface_part / failure_surface [polylines, m], jump_threshold_used [m],
-area_sensitivity {relative threshold: area [m2 per m]}, per-step arrays from result.json.
+area_sensitivity {relative threshold: area [m2 per m]}, per-step arrays from result.json,
+adapt_history [one record per analysis: pass, band_size / band_width [m], n_triangles, the
+critical depth or factor of safety and its bracket, triggered_area, time [s]].
+
+With ``slope.adapt_passes`` = k the analysis runs k more times, each on a mesh refined within
+``adapt_width`` of the failure surface found by the run before (element size ``adapt_size``,
+growing by 0.5 m per m beyond the band): local refinement along the failure zone.
 """
 from __future__ import annotations
 
+import shutil
 import time
 from pathlib import Path
 
 import numpy as np
 
-from .. import freefem, geometry
+from .. import freefem, geometry, meshing
 from ..case import Case, slope_outline
 from ..slope_model import mesh_slope, seepage_params
 from .base import StageResult, read_result_json
@@ -110,10 +117,10 @@ def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
     return out
 
 
-def run(case: Case, folder: Path, progress=None) -> StageResult:
-    folder.mkdir(parents=True, exist_ok=True)
+def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[str], dict]:
+    """One analysis in ``folder``: mesh, params, slope.edp, triggered mass."""
     t0 = time.monotonic()
-    mesh_slope(case, folder)
+    mesh_slope(case, folder, bands)
     t_mesh = time.monotonic() - t0
     freefem.write_params(folder / "params.idp", slope_params(case),
                          header=f"stage slope of case {case.name}")
@@ -143,10 +150,60 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
             warnings.append("the slope did not fail with the water table at the surface")
         elif raw.get("reached_max_factor_without_failure"):
             warnings.append("no failure up to slope.srf_max; raise it")
-    return StageResult(NAME, folder, figures,
-                       timings={"mesh": t_mesh, "freefem": run_info.elapsed,
-                                "triggered_mass": time.monotonic() - t1},
+    return figures, warnings, {"mesh": t_mesh, "freefem": run_info.elapsed,
+                               "triggered_mass": time.monotonic() - t1,
+                               "script": str(run_info.script_source)}
+
+
+def _pass_record(index: int, figures: dict, timings: dict, bands) -> dict:
+    """What one analysis found (the adaptive passes' history)."""
+    keys = ("n_triangles", "critical_water_depth_converged", "critical_water_depth_diverged",
+            "critical_water_depth", "factor_of_safety_converged", "factor_of_safety_diverged",
+            "factor_of_safety", "triggered_area")
+    record = {"pass": index, "band_size": bands[0].size if bands else None,
+              "band_width": bands[0].width if bands else None}
+    record.update({k: figures[k] for k in keys if k in figures})
+    record["time"] = timings["mesh"] + timings["freefem"] + timings["triggered_mass"]
+    return record
+
+
+def run(case: Case, folder: Path, progress=None) -> StageResult:
+    """The analysis on the case's mesh, then ``adapt_passes`` more, each on a mesh refined
+    along the failure surface of the one before; the folder holds the last, ``pass-<k>/`` the
+    earlier ones."""
+    folder.mkdir(parents=True, exist_ok=True)
+    slope = case.section("slope")
+    size = slope["adapt_size"] or slope["mesh_size"] / 4
+    width = slope["adapt_width"] or 2 * slope["mesh_size"]
+    bands: tuple[meshing.RefineBand, ...] = ()
+    history, warnings, totals = [], [], {"mesh": 0.0, "freefem": 0.0, "triggered_mass": 0.0}
+    for index in range(slope["adapt_passes"] + 1):
+        if index > 0:
+            keep = folder / f"pass-{index - 1}"
+            shutil.rmtree(keep, ignore_errors=True)
+            keep.mkdir()
+            for item in folder.iterdir():
+                if item.is_file():
+                    shutil.copy2(item, keep / item.name)
+        figures, pass_warnings, timings = _analyse(case, folder, progress, bands)
+        script = timings.pop("script")
+        for key in totals:
+            totals[key] += timings[key]
+        history.append(_pass_record(index, figures, timings, bands))
+        if index == slope["adapt_passes"]:
+            warnings += pass_warnings
+            break
+        surface = [part for part in figures.get("failure_surface") or [] if len(part) >= 2]
+        if not surface:
+            warnings += pass_warnings
+            warnings.append(f"adaptive pass {index + 1} of {slope['adapt_passes']} not run: "
+                            "the analysis before it found no failure surface to refine along")
+            break
+        bands = tuple(meshing.RefineBand(tuple(tuple(map(float, p)) for p in part), size, width)
+                      for part in surface)
+    figures["adapt_history"] = history
+    return StageResult(NAME, folder, figures, timings=totals,
                        files={"converged": "slope_converged.vtu", "diverged": "slope_diverged.vtu",
                               "jump": "displacement_jump.csv", "mesh": "mesh.msh",
-                              "log": "freefem.log", "script": str(run_info.script_source)},
+                              "log": "freefem.log", "script": script},
                        warnings=warnings)
