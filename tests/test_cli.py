@@ -18,7 +18,9 @@ def slidepm(*args, cwd=None):
 
 def test_run_demo_writes_every_output(demo_case_dir, tmp_path):
     out = tmp_path / "runs"
-    proc = slidepm("run", str(demo_case_dir / "case.toml"), "--out", str(out))
+    # uniform 1.5 m mesh (no refinement box): 12 s instead of 30 s, still a triggered mass
+    proc = slidepm("run", str(demo_case_dir / "case.toml"), "--out", str(out),
+                   "--set", "slope.refine=[]")
     assert proc.returncode == 0, proc.stderr + proc.stdout
     stage = out / "demo" / "seepage"
     for name in ("params.idp", "seepage.edp", "freefem.log", "result.json", "seepage.vtu",

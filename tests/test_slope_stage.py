@@ -17,7 +17,8 @@ from conftest import CASES
 
 @pytest.fixture(scope="module")
 def demo_slope(tmp_path_factory):
-    case = load_case(CASES / "demo" / "case.toml")
+    # uniform 1.5 m mesh, without the case's refinement box: half the time
+    case = load_case(CASES / "demo" / "case.toml", ["slope.refine=[]"])
     return case, slope.run(case, tmp_path_factory.mktemp("slope") / "slope")
 
 

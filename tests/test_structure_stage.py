@@ -16,7 +16,7 @@ EXPECTED_CLASS = {"fictive-building-elastic": 0, "fictive-building": 1,
 
 @pytest.mark.parametrize("name", list(EXPECTED_CLASS))
 def test_fictive_buildings_take_their_damage_class(name, tmp_path):
-    case = load_case(CASES / name / "case.toml", ["structure.mesh_size=0.15"])
+    case = load_case(CASES / name / "case.toml", ["structure.mesh_size=0.2"])
     fig = structure.run(case, tmp_path / name).figures
     assert fig["plane_mode"] == "plane_stress"
     assert fig["damage_class"] == EXPECTED_CLASS[name], fig["damage_state"]
