@@ -61,7 +61,12 @@ def _cmd_study(args) -> int:
     grid = study.parse_vary(args.vary, case.path, fixed)
     target = float(args.target.rstrip("%")) / (100.0 if args.target.endswith("%") else 1.0)
     out = Path(args.out) / f"{case.name}-study"
-    runs = study.run_study(case.path, grid, out, workers=args.workers, fixed=fixed)
+    try:
+        runs = study.run_study(case.path, grid, out, workers=args.workers, fixed=fixed,
+                               scheduler=args.scheduler)
+    except study.SchedulerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CASE_ERROR
     errors = study.estimate_errors(runs)
     best = study.recommend(runs, errors, target)
     csv_path, json_path = study.write_results(out, runs, errors, best, target)
@@ -143,6 +148,11 @@ def build_parser() -> argparse.ArgumentParser:
                          help="a key fixed for every run (repeatable)")
     p_study.add_argument("--target", default="5%", help="target relative error (default 5%%)")
     p_study.add_argument("--workers", type=int, default=2, help="runs at once (default 2)")
+    p_study.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                         help="run on a Dask cluster: 'local' (started here with --workers "
+                         "workers) or a scheduler address tcp://host:port whose workers have "
+                         "slidepm and FreeFEM and share this file system (default: a local "
+                         "process pool, no Dask)")
     p_study.add_argument("--out", default="runs", help="results under OUT/<case>-study/")
     p_study.set_defaults(func=_cmd_study)
 

@@ -4,7 +4,8 @@ Each run is the ordinary pipeline with ``--set`` overrides, in its own folder
 ``<out>/<case>-study/run-NNN/``. For each run the study records the stages' key figures, the wall
 time and the peak memory of its FreeFEM processes, estimates every figure's discretisation
 error against the finest run (Richardson extrapolation when three runs refine one key by a
-constant ratio), and recommends the cheapest run whose errors meet a target.
+constant ratio), and recommends the cheapest run whose errors meet a target. The runs go to a
+local process pool, or to a Dask cluster (``--scheduler local`` or ``tcp://host:port``).
 """
 from __future__ import annotations
 
@@ -15,6 +16,7 @@ import math
 import resource
 import time
 from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
@@ -90,12 +92,57 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict
             "status": status, "error": error}
 
 
+class SchedulerError(RuntimeError):
+    """The Dask scheduler named by --scheduler cannot be used (message says why and the fix)."""
+
+
+@contextmanager
+def _executor(workers: int, scheduler: str | None):
+    """Where the runs go: a local process pool (``scheduler`` None), a Dask cluster started on
+    this machine with ``workers`` single-threaded worker processes (``"local"``), or the Dask
+    scheduler at an address (``tcp://host:port``), whose workers must have slidepm and FreeFEM
+    installed and see the case file and the output folder (a shared file system)."""
+    if scheduler is None:
+        with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+            yield pool
+        return
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise SchedulerError("--scheduler needs Dask: pip install 'slidepm[cluster]' (dask and "
+                             "distributed), or leave --scheduler out to use a local process "
+                             "pool") from None
+    cluster = None
+    try:
+        if scheduler == "local":
+            cluster = LocalCluster(n_workers=max(1, workers), threads_per_worker=1,
+                                   processes=True, dashboard_address=None)
+            client = Client(cluster)
+        else:
+            client = Client(scheduler, timeout=5)
+    except (OSError, TimeoutError, ValueError) as exc:
+        if cluster is not None:
+            cluster.close()
+        raise SchedulerError(f"--scheduler {scheduler}: no Dask scheduler there ({exc}); give "
+                             "the address its scheduler prints (tcp://host:8786), 'local', or "
+                             "leave --scheduler out") from None
+    try:
+        with client.get_executor(pure=False) as pool:
+            yield pool
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
 def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 2,
-              echo=print, fixed: Sequence[str] = ()) -> list[StudyRun]:
+              echo=print, fixed: Sequence[str] = (), scheduler: str | None = None) -> list[StudyRun]:
+    """Run every combination of ``grid`` (``workers`` at once, on ``scheduler``: see
+    :func:`_executor`) and collect each run's figures, wall time and peak memory."""
     runs = [StudyRun(i, dict(zip(grid, combo)))
             for i, combo in enumerate(itertools.product(*grid.values()))]
     out.mkdir(parents=True, exist_ok=True)
-    with ProcessPoolExecutor(max_workers=max(1, workers)) as pool:
+    with _executor(workers, scheduler) as pool:
         futures = {pool.submit(_run_one, str(case_path),
                                [*fixed, *override_texts(run.settings)],
                                str(out), run.index): run for run in runs}

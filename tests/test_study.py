@@ -80,3 +80,32 @@ def test_study_refuses_a_bad_vary_before_running(tmp_path):
                           capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "did you mean 'mesh_size'" in proc.stderr
+
+
+def test_study_on_a_dask_cluster_gives_the_process_pool_figures(tmp_path):
+    """--scheduler: the same sweep on a Dask cluster, started here ('local') or reached by its
+    address (a LocalCluster standing in for a remote one), gives the figures of the local
+    process pool; an address with no scheduler is a clear error, not a traceback."""
+    distributed = pytest.importorskip("distributed")
+    path = tmp_path / "dam.toml"
+    path.write_text(DAM)
+    grid = {"slope.mesh_size": [0.5, 0.25]}
+    pool = study.run_study(path, grid, tmp_path / "pool", echo=lambda _: None)
+    local = study.run_study(path, grid, tmp_path / "local", scheduler="local",
+                            echo=lambda _: None)
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = study.run_study(path, grid, tmp_path / "remote", workers=1,
+                                 scheduler=cluster.scheduler_address, echo=lambda _: None)
+    for runs in (local, remote):
+        assert [r.status for r in runs] == ["done", "done"]
+        for a, b in zip(pool, runs):
+            assert b.figures["seepage.discharge_in"] == pytest.approx(
+                a.figures["seepage.discharge_in"], rel=1e-12)
+            assert b.wall_time > 0
+    assert (tmp_path / "remote" / "run-001" / "seepage" / "result.json").is_file()
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "study", str(path),
+                           "--vary", "slope.mesh_size=0.5", "--scheduler", "tcp://127.0.0.1:9",
+                           "--out", str(tmp_path / "none")], capture_output=True, text=True)
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr
+    assert "--scheduler tcp://127.0.0.1:9" in proc.stderr
