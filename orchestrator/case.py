@@ -373,6 +373,13 @@ SCHEMA: dict[str, Section] = {
                            default=9.81, low=0.0, high=30.0),
             "mesh_size": Key("float", "Element size of the flowing mass (the paper: < 0.2 x "
                              "wall height).", unit="m", default=0.05, low=0.0, low_open=True),
+            "wall_mesh_size": Key("float", "Element size at the impacted wall (local refinement "
+                                  "near it; 0 or >= mesh_size: none). The size grows linearly "
+                                  "to mesh_size at wall_refine_distance from the wall.", unit="m",
+                                  default=0.0, low=0.0),
+            "wall_refine_distance": Key("float", "Distance from the wall over which the element "
+                                        "size grows from wall_mesh_size to mesh_size; 0: the "
+                                        "wall's length.", unit="m", default=0.0, low=0.0),
             "time_step": Key("float", "Largest time step (capped automatically by "
                              "move_fraction).", unit="s", default=0.005, low=0.0, low_open=True),
             "end_time": Key("float", "Simulated time.", unit="s", default=3.0, low=0.0,

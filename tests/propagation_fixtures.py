@@ -22,7 +22,7 @@ def default_params() -> dict:
     """Every parameter propagation.edp reads, with test defaults (SI units)."""
     return {
         "propMassX": [0.0, 1.0, 1.0, 0.0], "propMassY": [0.0, 0.0, 1.0, 1.0],
-        "propMeshSize": 0.1,
+        "propMeshSize": 0.1, "propWallMeshSize": 0.0, "propWallRefineDist": 0.0,
         "propRhoS": 1000.0, "propMuS": 1.0, "propPhases": 1,
         "propRhoF": 1000.0, "propMuF": 1.0, "propCs0": 1.0, "propDrag": 0.0,
         "propGx": 0.0, "propGy": -9.81, "propSurfaceTension": 0.0,

@@ -40,3 +40,27 @@ def test_propagation_input_is_checked(tmp_path):
     with pytest.raises(CaseError) as info:
         load_case(path)
     assert "not slip" in str(info.value)
+
+
+def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
+    """propagation.wall_mesh_size: the 45 deg flume on a 0.05 m mesh refined to 0.02 m at the
+    impacted wall (growing back over 0.3 m), against the same run without refinement. At the
+    end the deposit's nodes on the wall are about 0.02 m apart (0.05 m without), both runs pass
+    their checks, and the force at rest moves towards the hydrostatic value of the deposit
+    (51.5 N/m; measured 37.0 N/m uniform, 43.5 N/m refined; 50.8 N/m on a uniform 0.03 m mesh)."""
+    import numpy as np
+
+    base = ["propagation.mesh_size=0.05", "propagation.snapshots=0"]
+    runs = {}
+    for name, extra in (("uniform", []), ("refined", ["propagation.wall_mesh_size=0.02",
+                                                      "propagation.wall_refine_distance=0.3"])):
+        case = load_case(CASES / "flume-45" / "case.toml", base + extra)
+        fig = propagation.run(case, tmp_path / name).figures
+        assert fig["checks"]["ok"], (name, fig.get("warnings"))
+        nodes = np.genfromtxt(tmp_path / name / "nodes_final.csv", delimiter=",", names=True)
+        wall = np.sort(nodes["y"][np.abs(nodes["x"] - 0.3) < 1e-6])
+        runs[name] = (fig, np.diff(wall))
+    assert np.max(runs["refined"][1]) < 1.5 * 0.02 < np.min(runs["uniform"][1])
+    hydrostatic = 51.5
+    error = {name: abs(fig["residual_force"] - hydrostatic) for name, (fig, _) in runs.items()}
+    assert error["refined"] < error["uniform"]

@@ -57,6 +57,8 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
     params = {
         "propMassX": [float(p[0]) for p in mass], "propMassY": [float(p[1]) for p in mass],
         "propMeshSize": float(prop["mesh_size"]),
+        "propWallMeshSize": float(prop["wall_mesh_size"]),
+        "propWallRefineDist": float(prop["wall_refine_distance"]),
         "propRhoS": float(prop["density"]), "propMuS": mu, "propPhases": int(prop["phases"]),
         "propRhoF": float(prop["fluid_density"] if prop["phases"] == 2 else prop["density"]),
         "propMuF": float(prop["fluid_viscosity"] if prop["phases"] == 2 else mu),
