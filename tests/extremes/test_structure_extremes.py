@@ -60,19 +60,12 @@ def demand(force: float) -> dict:
     return data
 
 
-IMPACT_NAN = pytest.mark.xfail(strict=True, reason=(
-    "a NaN in a Newton iterate of an impact step (plane stress, yield 1.6 MPa, 40 load steps, "
-    "step 2) aborts FreeFEM inside the residual's int2d ('-nan != -nan ... Exec error : In "
-    "Optimized version', exit 8): no result.json, no curve, no setting named, instead of a "
-    "cut-back; the same run passes with load_steps = 160 or in plane strain"))
-
 #: name -> (case data, quick?, marks)
 VARIANTS = {
     "slender walls 0.05 x 12 m": (slender(), False, ()),
     "very stiff: E = 1e12 Pa": (material(young_modulus=1.0e12), True, ()),
     "yield stress 2 MPa (yields under dead load)": (material(yield_stress=2.0e6), False, ()),
-    "yield stress 1.6 MPa (yields under dead load)": (material(yield_stress=1.6e6), False,
-                                                      (IMPACT_NAN,)),
+    "yield stress 1.6 MPa (yields under dead load)": (material(yield_stress=1.6e6), False, ()),
     "tiny yield stress 0.02 MPa (cannot carry its own weight)": (
         material(yield_stress=2.0e4), True, ()),
     "load 40 x capacity (1e7 N/m)": (demand(1.0e7), True, ()),
