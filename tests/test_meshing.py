@@ -8,6 +8,8 @@ from shapely.geometry import Polygon
 
 from orchestrator import meshing
 
+from conftest import triangle_sizes
+
 LAYERS = [[(0, 0), (60, 0), (60, 10), (0, 10)],
           [(0, 10), (60, 10), (60, 14), (40, 14), (20, 24), (0, 24)]]
 
@@ -55,12 +57,7 @@ def test_box_refinement_makes_smaller_elements_only_there(tmp_path):
     coarse = build(tmp_path / "a")
     fine = build(tmp_path / "b", [meshing.Refinement((15, 8, 45, 26), 0.5)])
     assert fine.n_triangles > 3 * coarse.n_triangles
-    msh = meshio.read(fine.path)
-    tris = np.vstack([c.data for c in msh.cells if c.type == "triangle"])
-    pts = msh.points[:, :2]
-    centroids = pts[tris].mean(axis=1)
-    longest = np.max([np.linalg.norm(pts[tris[:, i]] - pts[tris[:, (i + 1) % 3]], axis=1)
-                      for i in range(3)], axis=0)
+    centroids, longest = triangle_sizes(fine.path)
     inside = ((centroids[:, 0] > 17) & (centroids[:, 0] < 43) & (centroids[:, 1] > 10)
               & (centroids[:, 1] < 24))
     far = centroids[:, 0] < 5
@@ -78,12 +75,7 @@ def test_band_refinement_follows_the_polyline(tmp_path):
                                 meshing.slope_classifier(bounds, 1e-6), (),
                                 meshing.SLOPE_LABEL_NAMES, [band])
     assert info.region_areas[1] == pytest.approx(Polygon(LAYERS[0]).area, rel=1e-9)
-    msh = meshio.read(info.path)
-    tris = np.vstack([c.data for c in msh.cells if c.type == "triangle"])
-    pts = msh.points[:, :2]
-    centroids = pts[tris].mean(axis=1)
-    longest = np.max([np.linalg.norm(pts[tris[:, i]] - pts[tris[:, (i + 1) % 3]], axis=1)
-                      for i in range(3)], axis=0)
+    centroids, longest = triangle_sizes(info.path)
     from shapely.geometry import LineString, Point
     distance = np.array([LineString(line).distance(Point(c)) for c in centroids])
     assert np.median(longest[distance < 1.0]) < 1.3 * 0.4

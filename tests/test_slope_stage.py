@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 
-import meshio
 import numpy as np
 import pytest
 from shapely.geometry import LineString, MultiLineString, Point, Polygon
@@ -12,7 +11,7 @@ from shapely.geometry import LineString, MultiLineString, Point, Polygon
 from orchestrator.case import load_case, slope_outline
 from orchestrator.stages import slope
 
-from conftest import CASES
+from conftest import CASES, triangle_sizes
 
 
 @pytest.fixture(scope="module")
@@ -64,14 +63,9 @@ def test_adaptive_pass_refines_along_the_failure_surface(tmp_path):
     kept = tmp_path / "slope" / "pass-0"
     first_surface = json.loads((kept / "result.json").read_text())
     assert first_surface["n_triangles"] == first["n_triangles"]
-    msh = meshio.read(tmp_path / "slope" / "mesh.msh")
-    tris = np.vstack([c.data for c in msh.cells if c.type == "triangle"])
-    pts = msh.points[:, :2]
-    longest = np.max([np.linalg.norm(pts[tris[:, i]] - pts[tris[:, (i + 1) % 3]], axis=1)
-                      for i in range(3)], axis=0)
+    centroids, longest = triangle_sizes(tmp_path / "slope" / "mesh.msh")
     surface = slope.triggered_figures(case, *slope.read_jump(kept))["failure_surface"]
     lines = MultiLineString([LineString(part) for part in surface])
-    centroids = pts[tris].mean(axis=1)
     distance = np.array([lines.distance(Point(c)) for c in centroids])
     assert np.median(longest[distance < 1.0]) < 1.3 * 1.0
     assert np.median(longest[distance > 8.0]) > 2.0
