@@ -183,8 +183,8 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
             shutil.rmtree(keep, ignore_errors=True)
             keep.mkdir()
             for item in folder.iterdir():
-                if item.is_file():
-                    shutil.copy2(item, keep / item.name)
+                if item.is_file():   # moved, so that no file of it stands for the next pass
+                    shutil.move(item, keep / item.name)
         figures, pass_warnings, timings = _analyse(case, folder, progress, bands)
         script = timings.pop("script")
         for key in totals:
