@@ -129,6 +129,25 @@ PROP_BINGHAM = Section(
     },
 )
 
+PROP_CALIBRATION = Section(
+    "Calibration of the flow to an observed arrival time (the paper tuned the equivalent "
+    "viscosity so): the viscosity, or the slip coefficient of every slip line, is multiplied by "
+    "a factor searched until the arrival at the wall meets target_arrival; each trial is a full "
+    "run in propagation/calibration/trial-<k>/, the best one is the stage's result and "
+    "calibration.trials lists them all. The arrival is assumed to grow with the factor; the "
+    "search says so when it does not.",
+    {
+        "target_arrival": Key("float", "Observed arrival time at the wall to match (absent: no "
+                              "calibration).", unit="s", optional=True, low=0.0, low_open=True),
+        "parameter": Key("choice", "What is calibrated: the (solid) viscosity or the slip "
+                         "coefficients of the slip lines.", default="viscosity",
+                         choices=("viscosity", "slip")),
+        "tolerance": Key("float", "Relative tolerance on the arrival time.", default=0.05,
+                         low=0.0, low_open=True, high=0.5),
+        "max_trials": Key("int", "Most runs tried.", default=6, low=1, high=50),
+    },
+)
+
 STRUCT_MATERIAL = Section(
     "A structural material, referred to by name from members.",
     {
@@ -414,7 +433,8 @@ SCHEMA: dict[str, Section] = {
             "snapshots": Key("int", "Write a .vtu every so many steps (0: first and last only).",
                              default=50, low=0),
         },
-        subsections={"lines": PROP_LINE, "bingham": PROP_BINGHAM},
+        subsections={"lines": PROP_LINE, "bingham": PROP_BINGHAM,
+                     "calibration": PROP_CALIBRATION},
     ),
     "structure": Section(
         "The building (third model of the paper): members, materials, supports, the impact "

@@ -64,3 +64,39 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
     hydrostatic = 51.5
     error = {name: abs(fig["residual_force"] - hydrostatic) for name, (fig, _) in runs.items()}
     assert error["refined"] < error["uniform"]
+
+
+def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(tmp_path):
+    """[propagation.calibration]: a target the first trial already meets (the 0.05 m flume
+    arrives at 2.27 s) takes one run in calibration/trial-0/, whose files become the stage's."""
+    case = load_case(CASES / "flume-45" / "case.toml",
+                     ["propagation.mesh_size=0.05", "propagation.snapshots=0",
+                      "propagation.calibration.target_arrival=2.3",
+                      "propagation.calibration.tolerance=0.05"])
+    result = propagation.run(case, tmp_path / "flow")
+    cal = result.figures["calibration"]
+    assert cal["converged"] and len(cal["trials"]) == 1 and cal["factor"] == 1.0
+    trial = tmp_path / "flow" / "calibration" / "trial-0"
+    assert (trial / "force.csv").read_text() == (tmp_path / "flow" / "force.csv").read_text()
+    assert result.figures["arrival_time"] == pytest.approx(cal["trials"][0]["arrival_time"])
+
+
+@pytest.mark.slow
+def test_calibration_of_the_bed_slip_meets_the_target_arrival(tmp_path):
+    """The 45 deg flume on a 0.04 m mesh arrives at 2.01 s; calibrating the bed's slip
+    coefficient to 2.2 s +- 2 % takes 4 trials (factors 1, 1.25, 1.085, 1.043; 42 s)."""
+    case = load_case(CASES / "flume-45" / "case.toml",
+                     ["propagation.mesh_size=0.04", "propagation.snapshots=0",
+                      "propagation.calibration.target_arrival=2.2",
+                      "propagation.calibration.parameter=slip",
+                      "propagation.calibration.tolerance=0.02"])
+    fig = propagation.run(case, tmp_path / "flow").figures
+    cal = fig["calibration"]
+    assert cal["converged"], cal["message"]
+    assert fig["arrival_time"] == pytest.approx(2.2, rel=0.02)
+    assert 1.0 < cal["factor"] < 1.25 and len(cal["trials"]) <= 6
+    assert fig["checks"]["ok"]
+    # the stage's files are the best trial's: its bed slip is the case's times the factor
+    params = (tmp_path / "flow" / "params.idp").read_text()
+    slip = max(float(v) for v in params.split("propLineSlip = [")[1].split("]")[0].split(","))
+    assert slip == pytest.approx(461.965 * cal["factor"], rel=1e-9)

@@ -11,13 +11,15 @@ flow.pvd + flow_*.vtu.
 """
 from __future__ import annotations
 
+import shutil
 import time
+from dataclasses import replace
 from pathlib import Path
 
 from shapely.geometry import Polygon
 
-from .. import freefem, rheology
-from ..case import Case
+from .. import calibration, freefem, rheology
+from ..case import Case, CaseError, Problem
 from ..coupling import BoundaryLine, line_params, windowed_wall_pressure
 from .base import StageResult, read_result_json
 
@@ -84,22 +86,18 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
     return params
 
 
-def run(case: Case, folder: Path, progress=None, mass: list | None = None,
-        lines: list[BoundaryLine] | None = None) -> StageResult:
-    """Run alone (mass and lines from the case) or coupled (given ``mass`` and ``lines``)."""
+def _solve(case: Case, folder: Path, mass: list, lines: list[BoundaryLine], mu: float,
+           progress=None) -> freefem.RunInfo:
+    """One run of propagation.edp in ``folder``; the solver's own stops (return code 3) are
+    raised with its diagnosis, after it wrote every output."""
     folder.mkdir(parents=True, exist_ok=True)
-    mass = mass or case.section("propagation")["mass"]
-    lines = lines or case_lines(case)
-    t0 = time.monotonic()
-    mu, calibration = viscosity(case, mass)
     params = propagation_params(case, mass, lines, mu)
     for stale in ("pressure_at_windowed_peak.csv", "wall_pressure.csv"):
         (folder / stale).unlink(missing_ok=True)  # a rerun must not hand on an older run's load
     freefem.write_params(folder / "params.idp", params, header=f"stage propagation of case {case.name}")
-    t_prep = time.monotonic() - t0
     try:
-        run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
-                                      override_dirs=[case.folder], progress=progress)
+        return freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
+                                  override_dirs=[case.folder], progress=progress)
     except freefem.FreeFemError as exc:
         # Return code 3: the solver stopped itself and wrote its diagnosis into result.json.
         if exc.returncode == 3 and (folder / "result.json").is_file():
@@ -107,13 +105,87 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
             raise freefem.FreeFemError(exc.script, 3, f"the flow solver stopped: {raw.get('error')}",
                                        exc.log_path) from None
         raise
+
+
+def _scaled(case: Case, mu: float, lines: list[BoundaryLine], factor: float):
+    """(viscosity, lines) with the calibrated parameter multiplied by ``factor``."""
+    if case.section("propagation")["calibration"]["parameter"] == "viscosity":
+        return mu * factor, lines
+    return mu, [replace(l, slip=l.slip * factor) if l.slip > 0 else l for l in lines]
+
+
+def _calibrate(case: Case, folder: Path, mass, lines, mu, progress) -> tuple[float, dict, list]:
+    """Search the multiplier of the calibrated parameter that meets the target arrival; each
+    trial runs in ``calibration/trial-<k>/``; the best one is copied into ``folder``."""
+    cal = case.section("propagation")["calibration"]
+    if cal["parameter"] == "slip" and not any(l.slip > 0 for l in lines):
+        raise CaseError([Problem(str(case.path), "propagation.calibration.parameter", "slip",
+                                 "needs a slip line to calibrate",
+                                 "give the bed lines condition = \"slip\" (or ground_condition "
+                                 "= \"slip\"), or calibrate the viscosity")])
+    folders: dict[float, Path] = {}
+
+    def run_trial(factor: float):
+        trial = folder / "calibration" / f"trial-{len(folders)}"
+        folders[factor] = trial
+        shutil.rmtree(trial, ignore_errors=True)
+        trial_mu, trial_lines = _scaled(case, mu, lines, factor)
+        try:
+            _solve(case, trial, mass, trial_lines, trial_mu, progress)
+        except freefem.FreeFemError as exc:
+            if not (trial / "result.json").is_file():
+                raise
+            raw = read_result_json(trial)
+            arrival = raw.get("arrival_time", -1)
+            return (arrival if arrival is not None and arrival >= 0 else None), False, str(exc)
+        raw = read_result_json(trial)
+        arrival = raw.get("arrival_time", -1)
+        ok = bool(raw.get("checks", {}).get("ok", False))
+        return (arrival if arrival is not None and arrival >= 0 else None), ok, \
+            raw.get("stop_reason", "")
+
+    result = calibration.calibrate(run_trial, cal["target_arrival"], cal["tolerance"],
+                                   cal["max_trials"])
+    if result.best is None:
+        raise freefem.FreeFemError(SCRIPT, 3, "arrival-time calibration found no run that "
+                                   f"reached the wall: {result.message}", folder / "calibration")
+    shutil.copytree(folders[result.best.factor], folder, dirs_exist_ok=True)
+    figures = {"calibration": {
+        "parameter": cal["parameter"], "target_arrival": cal["target_arrival"],
+        "tolerance": cal["tolerance"], "converged": result.converged, "message": result.message,
+        "factor": result.best.factor,
+        "trials": [{"factor": t.factor, "arrival_time": t.arrival, "ok": t.ok, "note": t.note}
+                   for t in result.trials]}}
+    warnings = [] if result.converged else [f"arrival-time calibration: {result.message}"]
+    return result.best.factor, figures, warnings
+
+
+def run(case: Case, folder: Path, progress=None, mass: list | None = None,
+        lines: list[BoundaryLine] | None = None) -> StageResult:
+    """Run alone (mass and lines from the case) or coupled (given ``mass`` and ``lines``); with
+    [propagation.calibration] target_arrival, calibrate first (the best trial is the result)."""
+    folder.mkdir(parents=True, exist_ok=True)
+    mass = mass or case.section("propagation")["mass"]
+    lines = lines or case_lines(case)
+    t0 = time.monotonic()
+    mu, bingham = viscosity(case, mass)
+    t_prep = time.monotonic() - t0
+    extra, warnings = {}, []
+    if case.section("propagation")["calibration"]["target_arrival"] is not None:
+        factor, extra, warnings = _calibrate(case, folder, mass, lines, mu, progress)
+        mu, lines = _scaled(case, mu, lines, factor)
+        elapsed = time.monotonic() - t0 - t_prep
+        script = str(freefem.resolve_script(SCRIPT, [case.folder]))
+    else:
+        run_info = _solve(case, folder, mass, lines, mu, progress)
+        elapsed, script = run_info.elapsed, str(run_info.script_source)
     raw = read_result_json(folder)
     figures = dict(raw)
-    figures.update(equivalent_viscosity=mu, bingham_calibration=calibration,
-                   released_area=float(Polygon(mass).area))
-    warnings = list(raw.get("warnings", []))
+    figures.update(equivalent_viscosity=mu, bingham_calibration=bingham,
+                   released_area=float(Polygon(mass).area), **extra)
+    warnings = list(raw.get("warnings", [])) + warnings
     files = {"force": "force.csv", "pressure_at_peak": "pressure_at_peak.csv",
-             "fields": "flow.pvd", "log": "freefem.log", "script": str(run_info.script_source)}
+             "fields": "flow.pvd", "log": "freefem.log", "script": script}
     if raw.get("arrival_time", -1) >= 0 and (folder / "wall_pressure.csv").is_file():
         heights, pressures = windowed_wall_pressure(
             folder / "wall_pressure.csv", raw["peak_windowed_time"],
@@ -128,5 +200,5 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
         warnings.append(f"run checks failed: {', '.join(failed)} ({raw.get('stop_reason', '')}); "
                         "try a smaller propagation.time_step or move_fraction, or a finer mesh")
     return StageResult(NAME, folder, figures,
-                       timings={"prepare": t_prep, "freefem": run_info.elapsed},
+                       timings={"prepare": t_prep, "freefem": elapsed},
                        files=files, warnings=warnings)
