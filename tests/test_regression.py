@@ -18,7 +18,7 @@ from conftest import CASES
 def _params():
     """One parameter per reference file (slow when it says so) and one per coarse variant (a
     cheap version of a slow case for the default suite: reference.json "coarse": the keys it
-    sets and its own expected values)."""
+    sets and its own expected values; slow too when it says so)."""
     params = []
     for path in sorted(CASES.glob("*/reference.json")):
         reference = json.loads(path.read_text())
@@ -26,7 +26,8 @@ def _params():
         slow = [pytest.mark.slow] if reference.get("slow", False) else []
         params.append(pytest.param(name, "full", marks=slow, id=name))
         if "coarse" in reference:
-            params.append(pytest.param(name, "coarse", id=f"{name}-coarse"))
+            slow = [pytest.mark.slow] if reference["coarse"].get("slow", False) else []
+            params.append(pytest.param(name, "coarse", marks=slow, id=f"{name}-coarse"))
     return params
 
 
