@@ -130,19 +130,24 @@ PROP_BINGHAM = Section(
 )
 
 PROP_CALIBRATION = Section(
-    "Calibration of the flow to an observed arrival time (the paper tuned the equivalent "
-    "viscosity so): the viscosity, or the slip coefficient of every slip line, is multiplied by "
-    "a factor searched until the arrival at the wall meets target_arrival; each trial is a full "
-    "run in propagation/calibration/trial-<k>/, the best one is the stage's result and "
-    "calibration.trials lists them all. The arrival is assumed to grow with the factor; the "
-    "search says so when it does not.",
+    "Calibration of the flow to an observed arrival time or peak force (the paper tuned the "
+    "equivalent viscosity to the arrival): the viscosity, or the slip coefficient of every slip "
+    "line, is multiplied by a factor searched until the arrival at the wall meets "
+    "target_arrival, or the windowed peak force meets target_peak_force (give one of the two); "
+    "each trial is a full run in propagation/calibration/trial-<k>/, the best one is the "
+    "stage's result and calibration.trials lists them all. The arrival is assumed to grow with "
+    "the factor and the peak force to fall with it; the search says so when they do not.",
     {
         "target_arrival": Key("float", "Observed arrival time at the wall to match (absent: no "
-                              "calibration).", unit="s", optional=True, low=0.0, low_open=True),
+                              "calibration on the arrival).", unit="s", optional=True, low=0.0,
+                              low_open=True),
+        "target_peak_force": Key("float", "Observed (or design) windowed peak impact force to "
+                                 "match (absent: no calibration on the force).", unit="N/m",
+                                 optional=True, low=0.0, low_open=True),
         "parameter": Key("choice", "What is calibrated: the (solid) viscosity or the slip "
                          "coefficients of the slip lines.", default="viscosity",
                          choices=("viscosity", "slip")),
-        "tolerance": Key("float", "Relative tolerance on the arrival time.", default=0.05,
+        "tolerance": Key("float", "Relative tolerance on the target.", default=0.05,
                          low=0.0, low_open=True, high=0.5),
         "max_trials": Key("int", "Most runs tried.", default=6, low=1, high=50),
     },
@@ -976,6 +981,12 @@ def _check_cross_keys(data: dict, fname: str, problems: list[Problem]) -> None:
     if len(set(stages)) != len(stages):
         problems.append(Problem(fname, "case.stages", stages, "lists a stage twice",
                                 "list each stage once"))
+    cal = data.get("propagation", {}).get("calibration", {})
+    if cal.get("target_arrival") is not None and cal.get("target_peak_force") is not None:
+        problems.append(Problem(fname, "propagation.calibration.target_peak_force",
+                                cal["target_peak_force"], "is given together with target_arrival",
+                                "calibrate on one figure: remove target_arrival or "
+                                "target_peak_force"))
     if "seepage" in stages or "slope" in stages:
         outline = slope_outline(data)
         xmin, _, xmax, _ = outline.bounds

@@ -132,3 +132,17 @@ def test_a_ground_slip_without_the_slip_condition_names_the_fix():
     with pytest.raises(CaseError) as info:
         load_case(CASES / "demo-scene" / "case.toml", ['propagation.ground_condition="ice"'])
     assert "propagation.ground_condition" in str(info.value)
+
+
+def test_two_calibration_targets_at_once_name_the_fix():
+    from conftest import CASES
+
+    with pytest.raises(CaseError) as info:
+        load_case(CASES / "flume-45" / "case.toml",
+                  ["propagation.calibration.target_arrival=2.2",
+                   "propagation.calibration.target_peak_force=100.0"])
+    text = str(info.value)
+    assert "propagation.calibration.target_peak_force" in text and "remove target_arrival" in text
+    with pytest.raises(CaseError) as info:
+        load_case(CASES / "flume-45" / "case.toml", ["propagation.calibration.target_peak_force=-1"])
+    assert "propagation.calibration.target_peak_force" in str(info.value)

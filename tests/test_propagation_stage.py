@@ -66,19 +66,26 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
     assert error["refined"] < error["uniform"]
 
 
-def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(tmp_path):
+@pytest.mark.parametrize("target, value, figure", [
+    ("target_arrival", 2.3, "arrival_time"),
+    ("target_peak_force", 40.0, "peak_impact_force_windowed")])
+def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, value, figure,
+                                                                     tmp_path):
     """[propagation.calibration]: a target the first trial already meets (the 0.05 m flume
-    arrives at 2.27 s) takes one run in calibration/trial-0/, whose files become the stage's."""
+    arrives at 2.27 s with a windowed peak of 39.4 N/m) takes one run in calibration/trial-0/,
+    whose files become the stage's."""
     case = load_case(CASES / "flume-45" / "case.toml",
                      ["propagation.mesh_size=0.05", "propagation.snapshots=0",
-                      "propagation.calibration.target_arrival=2.3",
+                      f"propagation.calibration.{target}={value}",
                       "propagation.calibration.tolerance=0.05"])
     result = propagation.run(case, tmp_path / "flow")
     cal = result.figures["calibration"]
     assert cal["converged"] and len(cal["trials"]) == 1 and cal["factor"] == 1.0
+    assert cal["target_quantity"] == figure and cal["target"] == value
     trial = tmp_path / "flow" / "calibration" / "trial-0"
     assert (trial / "force.csv").read_text() == (tmp_path / "flow" / "force.csv").read_text()
-    assert result.figures["arrival_time"] == pytest.approx(cal["trials"][0]["arrival_time"])
+    assert result.figures[figure] == pytest.approx(cal["trials"][0][figure])
+    assert result.figures[figure] == pytest.approx(value, rel=0.05)
 
 
 @pytest.mark.slow

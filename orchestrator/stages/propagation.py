@@ -114,16 +114,34 @@ def _scaled(case: Case, mu: float, lines: list[BoundaryLine], factor: float):
     return mu, [replace(l, slip=l.slip * factor) if l.slip > 0 else l for l in lines]
 
 
+def _calibration_target(cal: dict) -> tuple[str, float, bool, str, str] | None:
+    """(result.json key, target, grows with the factor, name, unit) of the calibration, or None."""
+    if cal["target_arrival"] is not None:
+        return "arrival_time", cal["target_arrival"], True, "arrival", "s"
+    if cal["target_peak_force"] is not None:
+        return "peak_impact_force_windowed", cal["target_peak_force"], False, "peak force", "N/m"
+    return None
+
+
 def _calibrate(case: Case, folder: Path, mass, lines, mu, progress) -> tuple[float, dict, list]:
-    """Search the multiplier of the calibrated parameter that meets the target arrival; each
-    trial runs in ``calibration/trial-<k>/``; the best one is copied into ``folder``."""
+    """Search the multiplier of the calibrated parameter that meets the target arrival or peak
+    force; each trial runs in ``calibration/trial-<k>/``; the best one is copied into
+    ``folder``."""
     cal = case.section("propagation")["calibration"]
+    key, target, grows, name, unit = _calibration_target(cal)
     if cal["parameter"] == "slip" and not any(l.slip > 0 for l in lines):
         raise CaseError([Problem(str(case.path), "propagation.calibration.parameter", "slip",
                                  "needs a slip line to calibrate",
                                  "give the bed lines condition = \"slip\" (or ground_condition "
                                  "= \"slip\"), or calibrate the viscosity")])
     folders: dict[float, Path] = {}
+
+    def measured(raw: dict) -> float | None:
+        """The trial's figure; None when the mass never reached the wall."""
+        if raw.get("arrival_time", -1) is None or raw.get("arrival_time", -1) < 0:
+            return None
+        value = raw.get(key)
+        return float(value) if value is not None else None
 
     def run_trial(factor: float):
         trial = folder / "calibration" / f"trial-{len(folders)}"
@@ -135,35 +153,33 @@ def _calibrate(case: Case, folder: Path, mass, lines, mu, progress) -> tuple[flo
         except freefem.FreeFemError as exc:
             if not (trial / "result.json").is_file():
                 raise
-            raw = read_result_json(trial)
-            arrival = raw.get("arrival_time", -1)
-            return (arrival if arrival is not None and arrival >= 0 else None), False, str(exc)
+            return measured(read_result_json(trial)), False, str(exc)
         raw = read_result_json(trial)
-        arrival = raw.get("arrival_time", -1)
         ok = bool(raw.get("checks", {}).get("ok", False))
-        return (arrival if arrival is not None and arrival >= 0 else None), ok, \
-            raw.get("stop_reason", "")
+        return measured(raw), ok, raw.get("stop_reason", "")
 
-    result = calibration.calibrate(run_trial, cal["target_arrival"], cal["tolerance"],
-                                   cal["max_trials"])
+    result = calibration.calibrate(run_trial, target, cal["tolerance"], cal["max_trials"],
+                                   grows=grows, name=name, unit=unit)
     if result.best is None:
-        raise freefem.FreeFemError(SCRIPT, 3, "arrival-time calibration found no run that "
-                                   f"reached the wall: {result.message}", folder / "calibration")
+        raise freefem.FreeFemError(SCRIPT, 3, f"{name} calibration found no run that reached "
+                                   f"the wall: {result.message}", folder / "calibration")
     shutil.copytree(folders[result.best.factor], folder, dirs_exist_ok=True)
     figures = {"calibration": {
-        "parameter": cal["parameter"], "target_arrival": cal["target_arrival"],
+        "parameter": cal["parameter"], "target_quantity": key, "target": target,
+        "target_arrival": cal["target_arrival"], "target_peak_force": cal["target_peak_force"],
         "tolerance": cal["tolerance"], "converged": result.converged, "message": result.message,
         "factor": result.best.factor,
-        "trials": [{"factor": t.factor, "arrival_time": t.arrival, "ok": t.ok, "note": t.note}
+        "trials": [{"factor": t.factor, key: t.value, "ok": t.ok, "note": t.note}
                    for t in result.trials]}}
-    warnings = [] if result.converged else [f"arrival-time calibration: {result.message}"]
+    warnings = [] if result.converged else [f"{name} calibration: {result.message}"]
     return result.best.factor, figures, warnings
 
 
 def run(case: Case, folder: Path, progress=None, mass: list | None = None,
         lines: list[BoundaryLine] | None = None) -> StageResult:
     """Run alone (mass and lines from the case) or coupled (given ``mass`` and ``lines``); with
-    [propagation.calibration] target_arrival, calibrate first (the best trial is the result)."""
+    [propagation.calibration] target_arrival or target_peak_force, calibrate first (the best
+    trial is the result)."""
     folder.mkdir(parents=True, exist_ok=True)
     mass = mass or case.section("propagation")["mass"]
     lines = lines or case_lines(case)
@@ -171,7 +187,7 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
     mu, bingham = viscosity(case, mass)
     t_prep = time.monotonic() - t0
     extra, warnings = {}, []
-    if case.section("propagation")["calibration"]["target_arrival"] is not None:
+    if _calibration_target(case.section("propagation")["calibration"]) is not None:
         factor, extra, warnings = _calibrate(case, folder, mass, lines, mu, progress)
         mu, lines = _scaled(case, mu, lines, factor)
         elapsed = time.monotonic() - t0 - t_prep
