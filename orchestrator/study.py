@@ -23,16 +23,18 @@ from typing import Sequence
 
 from .case import CaseError, Problem, load_case, override_texts, parse_override
 
-#: The figures a study follows, per stage (scalars only).
+#: The figures a study follows, per stage (scalars only). The flow's raw peak and its time are
+#: left out: a remeshing spike sets them (the windowed peak is the design figure).
 KEY_FIGURES = {
     "seepage": ["discharge_in"],
     "slope": ["critical_water_depth", "factor_of_safety", "triggered_area"],
-    "propagation": ["peak_impact_force", "peak_time", "arrival_time", "residual_force"],
+    "propagation": ["peak_impact_force_windowed", "arrival_time", "residual_force"],
     "structure": ["capacity", "structural_yield_force", "peak_displacement"],
 }
 
 #: Keys whose smaller value means a finer discretisation (the refinement direction).
-REFINING_KEYS = ("mesh_size", "size", "adapt_size", "water_rise_step", "water_rise_tolerance",
+REFINING_KEYS = ("mesh_size", "size", "adapt_size", "wall_mesh_size", "water_rise_step",
+                 "water_rise_tolerance",
                  "srf_step", "srf_tolerance", "tolerance", "dt", "time_step")
 
 

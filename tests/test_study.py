@@ -30,10 +30,12 @@ def test_errors_and_recommendation_pick_the_cheapest_run_within_target():
     assert study.recommend(runs, errors, 1e-6) is None
 
 
-def test_the_finest_run_is_the_one_with_the_smallest_adaptive_band_size():
-    """Two runs (no Richardson): the reference is the run with the smallest slope.adapt_size,
-    whatever the order of the runs (it was the first run, as adapt_size was not a refining key)."""
-    runs = [study.StudyRun(i, {"slope.adapt_size": h}, {"slope.triggered_area": a}, wall_time=1.0)
+@pytest.mark.parametrize("key", ["slope.adapt_size", "propagation.wall_mesh_size"])
+def test_the_finest_run_is_the_one_with_the_smallest_local_size(key):
+    """Two runs (no Richardson): the reference is the run with the smallest local element size
+    (adaptive band, or at the wall), whatever the order of the runs (it was the first run, as
+    these were not refining keys)."""
+    runs = [study.StudyRun(i, {key: h}, {"slope.triggered_area": a}, wall_time=1.0)
             for i, (h, a) in enumerate([(0.6, 91.3), (0.3, 87.9)])]
     e = study.estimate_errors(runs)["slope.triggered_area"]
     assert e["method"] == "finest run" and e["reference"] == 87.9
