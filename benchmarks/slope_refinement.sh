@@ -1,10 +1,11 @@
 #!/bin/sh
 # Critical water depth and factor of safety of the 2:1 slope (cases/slope-2to1) against the mesh:
 # uniform meshes, then a 1.6 m mesh with one adaptive pass refined along the failure surface
-# (the band size is varied); both analysis modes. Then the demo slope on uniform meshes.
+# (the band size is varied); both analysis modes. Then the demo slope with its 1.5 m first pass
+# and the band size varied.
 # Tables, CSV/JSON and the error-time plots land in
 # runs/{uniform,adaptive,uniform-srf,adaptive-srf}/slope-2to1-study/ and
-# runs/demo-uniform/demo-study/ (docs/performance.md records the figures). About 25 min in all.
+# runs/demo-adaptive/demo-study/ (docs/performance.md records the figures). About 40 min in all.
 set -e
 cd "$(dirname "$0")/.."
 STUDY=".venv/bin/slidepm study"
@@ -14,4 +15,5 @@ $STUDY slope-2to1 --vary slope.mesh_size=1.6,1.13,0.8,0.566 --workers 1 --out ru
 $STUDY slope-2to1 --vary slope.adapt_size=0.566,0.4,0.283 $ADAPT --workers 1 --out runs/adaptive "$@"
 $STUDY slope-2to1 --vary slope.mesh_size=1.6,1.13,0.8 $SRF --workers 1 --out runs/uniform-srf "$@"
 $STUDY slope-2to1 --vary slope.adapt_size=0.566,0.4,0.283 $ADAPT $SRF --workers 1 --out runs/adaptive-srf "$@"
-$STUDY demo --set 'slope.refine=[]' --vary slope.mesh_size=3.0,1.5,0.75 --workers 1 --out runs/demo-uniform "$@"
+$STUDY demo --vary slope.adapt_size=0.48,0.34,0.24,0.17 --set slope.water_rise_tolerance=0.005 \
+  --workers 1 --out runs/demo-adaptive "$@"

@@ -18,9 +18,10 @@ def slidepm(*args, cwd=None):
 
 def test_run_demo_writes_every_output(demo_case_dir, tmp_path):
     out = tmp_path / "runs"
-    # uniform 1.5 m mesh (no refinement box): 12 s instead of 30 s, still a triggered mass
+    # the first pass only (uniform 1.5 m mesh, no adaptive band): a quarter of the time, still a
+    # triggered mass
     proc = slidepm("run", str(demo_case_dir / "case.toml"), "--out", str(out),
-                   "--set", "slope.refine=[]")
+                   "--set", "slope.adapt_passes=0")
     assert proc.returncode == 0, proc.stderr + proc.stdout
     stage = out / "demo" / "seepage"
     for name in ("params.idp", "seepage.edp", "freefem.log", "result.json", "seepage.vtu",
@@ -88,7 +89,7 @@ def test_set_override_changes_the_run(demo_case_dir, tmp_path):
                    "--stages", "seepage", "--set", "seepage.table_depth=2.0")
     assert proc.returncode == 0, proc.stderr
     result = json.loads((out / "demo" / "seepage" / "result.json").read_text())
-    assert result["table_left"] == 20.0  # 22 m surface - 2 m
+    assert result["table_left"] == 4.0  # 6 m surface - 2 m
 
 
 def test_a_stage_whose_input_stage_never_ran_says_so(tmp_path):

@@ -134,7 +134,7 @@ def test_seepage_is_reused_for_real_and_rerun_when_its_section_changes(tmp_path)
     again = _run(path, out, stages=["seepage"])["stages"]["seepage"]
     assert again["reused"] and log.stat().st_mtime_ns == stamp
     assert again["figures"] == first["figures"]
-    path.write_text(path.read_text().replace("recharge = 6.0e-7", "recharge = 3.0e-7"))
+    path.write_text(path.read_text().replace("table_depth = 4.5", "table_depth = 5.0"))
     changed = _run(path, out, stages=["seepage"])["stages"]["seepage"]
     assert not changed["reused"] and log.stat().st_mtime_ns != stamp
     assert changed["figures"]["discharge_in"] < first["figures"]["discharge_in"]

@@ -16,8 +16,8 @@ from conftest import CASES, triangle_sizes
 
 @pytest.fixture(scope="module")
 def demo_slope(tmp_path_factory):
-    # uniform 1.5 m mesh, without the case's refinement box: half the time
-    case = load_case(CASES / "demo" / "case.toml", ["slope.refine=[]"])
+    # the case's first pass only (uniform 1.5 m mesh, no adaptive band): a quarter of the time
+    case = load_case(CASES / "demo" / "case.toml", ["slope.adapt_passes=0"])
     return case, slope.run(case, tmp_path_factory.mktemp("slope") / "slope")
 
 

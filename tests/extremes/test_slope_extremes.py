@@ -13,20 +13,17 @@ from orchestrator.stages import slope
 from conftest import CASES
 
 DEMO = (CASES / "demo" / "case.toml").read_text()
-COVER = "cohesion = 1000.0          # Pa"
-PHI = "friction_angle = 35.0      # deg"
-PSI = "dilation_angle = 35.0      # deg, associated flow (converges robustly)"
+COVER = "cohesion = 3000.0            # Pa"
+PHI = "friction_angle = 22.0        # deg"
+PSI = "dilation_angle = 22.0        # deg, associated flow (converges robustly)"
 
 VARIANTS = {
-    "c = 0 (shallow skin failure)": [(COVER, "cohesion = 0.0")],
+    "c = 0 (the dry face is steeper than phi)": [(COVER, "cohesion = 0.0")],
     "phi = 45 deg": [(PHI, "friction_angle = 45.0"), (PSI, "dilation_angle = 45.0")],
-    "water table at the surface from the start": [("table_depth = 4.0", "table_depth = 0.0")],
-    "near-vertical cut": [("[20, 16], [36, 6], [60, 6]", "[20, 16], [21, 6], [60, 6]"),
-                          ("[60, 12], [36, 12], [20, 22]", "[60, 12], [21, 12], [20, 22]"),
-                          ("[[0, 0], [60, 0], [60, 6], [36, 6], [20, 16], [0, 16]]",
-                           "[[0, 0], [60, 0], [60, 6], [21, 6], [20, 16], [0, 16]]")],
-    "very soft cover on a very stiff base": [("young_modulus = 2.0e7      # Pa", "young_modulus = 1.0e5"),
-                                             ("young_modulus = 2.0e9      # Pa", "young_modulus = 1.0e11")],
+    "water table at the surface from the start": [("table_depth = 4.5", "table_depth = 0.0")],
+    "near-vertical cut": [("[24, 0], [12, 6]", "[13, 0], [12, 6]")],
+    "very soft cover on a very stiff base": [("young_modulus = 2.0e7        # Pa", "young_modulus = 1.0e5"),
+                                             ("young_modulus = 5.0e9        # Pa", "young_modulus = 1.0e11")],
 }
 
 
@@ -45,7 +42,7 @@ def test_slope_extreme_converges_or_says_why(name, tmp_path):
         text = text.replace(old, new)
     path = tmp_path / "case.toml"
     path.write_text(text)
-    case = load_case(path, ["run.time_limit=240", "slope.refine=[]", "slope.mesh_size=1.0"])
+    case = load_case(path, ["run.time_limit=240", "slope.adapt_passes=0", "slope.mesh_size=1.0"])
     result = slope.run(case, tmp_path / "slope")
     fig = result.figures
     assert finite_numbers(fig)
