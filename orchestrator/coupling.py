@@ -165,6 +165,26 @@ def impact_table(heights: Sequence[float], pressures: Sequence[float]) -> float:
     return float(np.trapezoid(np.asarray(pressures, float), np.asarray(heights, float)))
 
 
+def trailing_force_average(t, force, dt, window: float) -> np.ndarray:
+    """The force [N/m] averaged over the trailing window (t_i - window, t_i] [s], weighted by the
+    time steps ``dt`` [s]: the moving average whose maximum is the flow solver's windowed peak
+    (propagation.edp, "moving average of the force"; equal to it up to the rounding of the
+    times in force.csv, which can move a step in or out of the window)."""
+    t, force, dt = (np.asarray(a, float) for a in (t, force, dt))
+    out = np.empty_like(force)
+    acc = span = 0.0
+    first = 0
+    for i in range(len(t)):
+        acc += force[i] * dt[i]
+        span += dt[i]
+        while first < i and t[i] - t[first] >= window * (1.0 - 1e-9):
+            acc -= force[first] * dt[first]
+            span -= dt[first]
+            first += 1
+        out[i] = acc / max(span, 1e-300)
+    return out
+
+
 def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
                            n_heights: int = 41) -> tuple[np.ndarray, np.ndarray]:
     """The wall pressure averaged over the force window that gives the windowed peak.

@@ -13,6 +13,7 @@ import meshio  # noqa: E402
 import numpy as np  # noqa: E402
 
 from .case import Case  # noqa: E402
+from .coupling import trailing_force_average  # noqa: E402
 from .stages.base import StageResult  # noqa: E402
 
 
@@ -236,10 +237,8 @@ def plot_force_history(case: Case, result: StageResult) -> Path:
     ax.plot(data["t"], data["viscous"] / 1e3, lw=0.8, color="C2", label="viscous part")
     window = case.section("propagation")["force_window"]
     if window > 0 and len(data) > 2:
-        dt = np.gradient(data["t"])
-        kernel = max(1, int(round(window / max(np.median(dt), 1e-12))))
-        smooth = np.convolve(data["force"], np.ones(kernel) / kernel, mode="same")
-        ax.plot(data["t"], smooth / 1e3, color="C3", label=f"moving average {window:g} s")
+        smooth = trailing_force_average(data["t"], data["force"], data["dt"], window)
+        ax.plot(data["t"], smooth / 1e3, color="C3", label=f"trailing average {window:g} s")
     if fig_data.get("peak_time") is not None:
         ax.axvline(fig_data["peak_time"], color="grey", ls=":")
     ax.set_xlabel("time [s]")

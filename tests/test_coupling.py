@@ -115,3 +115,17 @@ def test_windowed_wall_pressure_is_the_time_weighted_mean_over_the_window(tmp_pa
     # a zero window: the profile of the step at window_end
     _, single = coupling.windowed_wall_pressure(tmp_path / "w.csv", 0.2, 0.0, n_heights=3)
     assert single == pytest.approx([100.0, 50.0, 0.0])
+
+
+def test_trailing_force_average_is_the_time_weighted_mean_of_the_last_window():
+    """Steps of 0.1 s, then 0.3 s: over a 0.25 s window the average at each step is the mean of
+    the steps whose time lies in (t - 0.25, t], weighted by their dt."""
+    from orchestrator.coupling import trailing_force_average
+
+    t = np.array([0.1, 0.2, 0.3, 0.6])
+    dt = np.array([0.1, 0.1, 0.1, 0.3])
+    force = np.array([10.0, 20.0, 60.0, 0.0])
+    avg = trailing_force_average(t, force, dt, 0.25)
+    assert avg == pytest.approx([10.0, 15.0, 30.0, 0.0])
+    assert trailing_force_average(t, force, dt, 10.0)[-1] == pytest.approx(
+        (1 + 2 + 6 + 0) / 0.6)

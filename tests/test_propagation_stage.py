@@ -3,9 +3,11 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 
 from orchestrator.case import CaseError, load_case
+from orchestrator.coupling import trailing_force_average
 from orchestrator.stages import propagation
 
 from conftest import CASES
@@ -48,7 +50,6 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
     end the deposit's nodes on the wall are about 0.02 m apart (0.05 m without), both runs pass
     their checks, and the force at rest moves towards the hydrostatic value of the deposit
     (51.5 N/m; measured 37.0 N/m uniform, 43.5 N/m refined; 50.8 N/m on a uniform 0.03 m mesh)."""
-    import numpy as np
 
     base = ["propagation.mesh_size=0.05", "propagation.snapshots=0"]
     runs = {}
@@ -86,6 +87,11 @@ def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, val
     assert (trial / "force.csv").read_text() == (tmp_path / "flow" / "force.csv").read_text()
     assert result.figures[figure] == pytest.approx(cal["trials"][0][figure])
     assert result.figures[figure] == pytest.approx(value, rel=0.05)
+    # the force figure's trailing average peaks at the solver's windowed peak
+    data = np.genfromtxt(tmp_path / "flow" / "force.csv", delimiter=",", names=True)
+    average = trailing_force_average(data["t"], data["force"], data["dt"],
+                                     case.section("propagation")["force_window"])
+    assert average.max() == pytest.approx(result.figures["peak_impact_force_windowed"], rel=0.01)
 
 
 @pytest.mark.slow
