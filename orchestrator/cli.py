@@ -6,9 +6,10 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .case import STAGES, CaseError, load_case
+from .case import STAGES, CaseError, Problem, load_case
 from .freefem import FreeFemError, FreeFemNotFound
 from .pipeline import StageFailed, run_case
+from .presets import PRESETS
 
 CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
 
@@ -53,12 +54,20 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from . import figures, study
+    from . import figures, presets, study
 
-    case_path = resolve_case_path(args.case)
-    fixed = args.set or []
+    vary, fixed, case_name = list(args.vary or []), list(args.set or []), args.case
+    if args.preset:
+        preset = presets.get(args.preset)
+        vary, fixed = presets.vary_texts(preset) + vary, list(preset.fixed) + fixed
+        case_name = case_name or preset.case
+    if case_name is None or not vary:
+        raise CaseError([Problem("slidepm study", "", None, "needs a case and at least one --vary",
+                                 "give CASE and --vary KEY=V1,V2,..., or --preset NAME "
+                                 f"(one of {', '.join(presets.PRESETS)})")])
+    case_path = resolve_case_path(case_name)
     case = load_case(case_path, fixed)
-    grid = study.parse_vary(args.vary, case.path, fixed)
+    grid = study.parse_vary(vary, case.path, fixed)
     target = float(args.target.rstrip("%")) / (100.0 if args.target.endswith("%") else 1.0)
     out = Path(args.out) / f"{case.name}-study"
     try:
@@ -68,11 +77,15 @@ def _cmd_study(args) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CASE_ERROR
     errors = study.estimate_errors(runs)
-    best = study.recommend(runs, errors, target)
+    discretisation = any(study.refines(key) for key in grid)
+    best = study.recommend(runs, errors, target) if discretisation else None
     csv_path, json_path = study.write_results(out, runs, errors, best, target)
     picture = figures.plot_study(out, runs, errors, best)
     print(study.format_table(runs, errors))
-    if best is None:
+    if not discretisation:
+        print("no discretisation setting was varied: the errors are differences from the "
+              "first run, and no setting is recommended")
+    elif best is None:
         print(f"no run meets the target error {100 * target:g} %: refine further")
     else:
         print(f"recommended (cheapest within {100 * target:g} %): run {best.index:03d} "
@@ -141,9 +154,14 @@ def build_parser() -> argparse.ArgumentParser:
         "figure's error (Richardson extrapolation when one key is refined by a constant ratio, "
         "the finest run otherwise), print the table, plot error against time and recommend the "
         "cheapest setting meeting --target."))
-    p_study.add_argument("case")
-    p_study.add_argument("--vary", action="append", required=True, metavar="KEY=V1,V2,...",
+    p_study.add_argument("case", nargs="?", default=None,
+                         help="a case file, folder or shipped case name (default: the preset's)")
+    p_study.add_argument("--vary", action="append", metavar="KEY=V1,V2,...",
                          help="a case key and its values, e.g. slope.mesh_size=2,1.5,1 (repeatable)")
+    p_study.add_argument("--preset", default=None, metavar="NAME",
+                         help="an axis of the extremes suite as a study of a shipped case "
+                         f"(docs/performance.md): {', '.join(PRESETS)}; --vary and --set add "
+                         "to it")
     p_study.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                          help="a key fixed for every run (repeatable)")
     p_study.add_argument("--target", default="5%", help="target relative error (default 5%%)")

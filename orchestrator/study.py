@@ -36,6 +36,13 @@ KEY_FIGURES = {
 REFINING_KEYS = ("mesh_size", "size", "adapt_size", "wall_mesh_size", "water_rise_step",
                  "water_rise_tolerance",
                  "srf_step", "srf_tolerance", "tolerance", "dt", "time_step")
+#: Keys whose larger value means a finer discretisation.
+REFINING_UP_KEYS = ("load_steps",)
+
+
+def refines(key: str) -> bool:
+    """Whether a case key is a discretisation setting (a study can estimate errors along it)."""
+    return key.rsplit(".", 1)[-1] in REFINING_KEYS + REFINING_UP_KEYS
 
 
 @dataclass
@@ -47,6 +54,7 @@ class StudyRun:
     peak_memory_mb: float = 0.0  # MiB, largest FreeFEM child of this run
     status: str = "done"
     error: str = ""
+    outcome: str = ""       # the run's checks and warnings, or the message it stopped with
 
 
 def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = ()) -> dict[str, list]:
@@ -91,7 +99,26 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict
             if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
                 figures[f"{stage}.{key}"] = float(value)
     return {"figures": figures, "wall_time": wall, "peak_memory_mb": peak_kb / 1024.0,
-            "status": status, "error": error}
+            "status": status, "error": error, "outcome": outcome(summary, error)}
+
+
+def outcome(summary: dict, error: str) -> str:
+    """One line on how a run ended: the message it stopped with, or its stages' checks (the
+    flow's run checks) and warnings."""
+    if error:
+        return f"stopped: {error}"
+    parts = []
+    for stage, entry in summary.get("stages", {}).items():
+        figures = entry.get("figures", {})
+        if "damage_class" in figures:
+            parts.append(f"{stage}: {figures.get('termination', '')}, damage class "
+                         f"{figures['damage_class']}")
+        checks = figures.get("checks")
+        if isinstance(checks, dict) and checks:
+            failed = [k for k, v in checks.items() if k != "ok" and not v]
+            parts.append(f"{stage} checks " + ("ok" if not failed else "failed: " + ", ".join(failed)))
+        parts += [f"{stage}: {w}" for w in entry.get("warnings", [])]
+    return "; ".join(parts) or "done"
 
 
 class SchedulerError(RuntimeError):
@@ -153,14 +180,16 @@ def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 
             run.figures, run.wall_time = result["figures"], result["wall_time"]
             run.peak_memory_mb, run.status, run.error = (result["peak_memory_mb"],
                                                          result["status"], result["error"])
+            run.outcome = result.get("outcome", "")
             echo(f"run {run.index:03d} {run.settings}: {run.status} in {run.wall_time:.1f} s")
     return runs
 
 
 def _fineness(settings: dict) -> tuple:
     """Sort key: smaller refining values are finer (so sort ascending = finest first)."""
-    return tuple(v if isinstance(v, (int, float)) else 0 for k, v in settings.items()
-                 if k.rsplit(".", 1)[-1] in REFINING_KEYS)
+    return tuple((v if k.rsplit(".", 1)[-1] in REFINING_KEYS else -v)
+                 if isinstance(v, (int, float)) else 0
+                 for k, v in settings.items() if refines(k))
 
 
 def richardson(values: Sequence[float], ratio: float) -> tuple[float, float] | None:
@@ -184,9 +213,10 @@ def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
     names = sorted({k for r in done for k in r.figures})
     for name in names:
         have = [r for r in done if name in r.figures]
-        reference, method, order = finest.figures.get(name), "finest run", None
-        if len(have) >= 3 and len(runs[0].settings) == 1:
-            key = next(iter(runs[0].settings))
+        reference, order = finest.figures.get(name), None
+        method = "finest run" if any(refines(k) for k in finest.settings) else "first run"
+        key = next(iter(runs[0].settings)) if len(runs[0].settings) == 1 else ""
+        if len(have) >= 3 and key.rsplit(".", 1)[-1] in REFINING_KEYS:
             ordered = sorted(have, key=lambda r: -float(r.settings[key]))[-3:]
             h = [float(r.settings[key]) for r in ordered]
             if h[1] > 0 and h[2] > 0 and math.isclose(h[0] / h[1], h[1] / h[2], rel_tol=0.05):
@@ -217,12 +247,12 @@ def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun 
         writer = csv.writer(fh)
         settings = list(runs[0].settings) if runs else []
         writer.writerow(["run", *settings, "status", "wall_time_s", "peak_memory_mb",
-                         *names, *[f"{n}_rel_error" for n in names]])
+                         *names, *[f"{n}_rel_error" for n in names], "outcome"])
         for r in runs:
             writer.writerow([r.index, *[r.settings[k] for k in settings], r.status,
                              f"{r.wall_time:.3f}", f"{r.peak_memory_mb:.1f}",
                              *[r.figures.get(n, "") for n in names],
-                             *[errors[n]["errors"].get(r.index, "") for n in names]])
+                             *[errors[n]["errors"].get(r.index, "") for n in names], r.outcome])
     json_path = out / "study.json"
     json_path.write_text(json.dumps({
         "target": target,
@@ -261,4 +291,5 @@ def format_table(runs: list[StudyRun], errors: dict) -> str:
         e = errors[n]
         extra = f", observed order {e['order']:.2f}" if e["order"] is not None else ""
         lines.append(f"reference {n} = {e['reference']:.6g} ({e['method']}{extra})")
+    lines += [f"outcome {r.index:03d}: {r.outcome}" for r in runs if r.outcome]
     return "\n".join(lines)

@@ -111,3 +111,17 @@ def test_study_on_a_dask_cluster_gives_the_process_pool_figures(tmp_path):
                            "--out", str(tmp_path / "none")], capture_output=True, text=True)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr
     assert "--scheduler tcp://127.0.0.1:9" in proc.stderr
+
+
+def test_more_load_steps_is_finer_and_a_non_numerical_key_gets_no_richardson():
+    """structure.load_steps refines upwards: the run with the most steps is the reference. A key
+    that is no discretisation setting (a water table depth) is not extrapolated."""
+    runs = [study.StudyRun(i, {"structure.load_steps": n}, {"structure.capacity": c})
+            for i, (n, c) in enumerate([(5, 260.0), (20, 250.0), (80, 247.5)])]
+    e = study.estimate_errors(runs)["structure.capacity"]
+    assert e["method"] == "finest run" and e["reference"] == 247.5
+    assert study.refines("structure.load_steps") and not study.refines("seepage.table_depth")
+    runs = [study.StudyRun(i, {"seepage.table_depth": d}, {"slope.triggered_area": a})
+            for i, (d, a) in enumerate([(4.0, 30.0), (2.0, 33.0), (1.0, 34.0)])]
+    e = study.estimate_errors(runs)["slope.triggered_area"]
+    assert e["method"] == "first run" and e["reference"] == 30.0
