@@ -8,8 +8,8 @@ from pathlib import Path
 from . import __version__
 from .case import STAGES, CaseError, Problem, load_case
 from .freefem import FreeFemError, FreeFemNotFound
+from . import presets
 from .pipeline import StageFailed, run_case
-from .presets import PRESETS
 
 CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
 
@@ -54,7 +54,7 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from . import figures, presets, study
+    from . import figures, study
 
     vary, fixed, case_name = list(args.vary or []), list(args.set or []), args.case
     if args.preset:
@@ -160,7 +160,7 @@ def build_parser() -> argparse.ArgumentParser:
                          help="a case key and its values, e.g. slope.mesh_size=2,1.5,1 (repeatable)")
     p_study.add_argument("--preset", default=None, metavar="NAME",
                          help="an axis of the extremes suite as a study of a shipped case "
-                         f"(docs/performance.md): {', '.join(PRESETS)}; --vary and --set add "
+                         f"(docs/performance.md): {', '.join(presets.PRESETS)}; --vary and --set add "
                          "to it")
     p_study.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
                          help="a key fixed for every run (repeatable)")

@@ -40,9 +40,14 @@ REFINING_KEYS = ("mesh_size", "size", "adapt_size", "wall_mesh_size", "water_ris
 REFINING_UP_KEYS = ("load_steps",)
 
 
+def _refines_down(key: str) -> bool:
+    """Whether a smaller value of the case key is a finer discretisation."""
+    return key.rsplit(".", 1)[-1] in REFINING_KEYS
+
+
 def refines(key: str) -> bool:
     """Whether a case key is a discretisation setting (a study can estimate errors along it)."""
-    return key.rsplit(".", 1)[-1] in REFINING_KEYS + REFINING_UP_KEYS
+    return _refines_down(key) or key.rsplit(".", 1)[-1] in REFINING_UP_KEYS
 
 
 @dataclass
@@ -187,8 +192,7 @@ def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 
 
 def _fineness(settings: dict) -> tuple:
     """Sort key: smaller refining values are finer (so sort ascending = finest first)."""
-    return tuple((v if k.rsplit(".", 1)[-1] in REFINING_KEYS else -v)
-                 if isinstance(v, (int, float)) else 0
+    return tuple((v if _refines_down(k) else -v) if isinstance(v, (int, float)) else 0
                  for k, v in settings.items() if refines(k))
 
 
@@ -211,12 +215,12 @@ def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
     finest = min(done, key=lambda r: _fineness(r.settings))
     out = {}
     names = sorted({k for r in done for k in r.figures})
+    plain = "finest run" if any(refines(k) for k in finest.settings) else "first run"
+    key = next(iter(runs[0].settings)) if len(runs[0].settings) == 1 else ""
     for name in names:
         have = [r for r in done if name in r.figures]
-        reference, order = finest.figures.get(name), None
-        method = "finest run" if any(refines(k) for k in finest.settings) else "first run"
-        key = next(iter(runs[0].settings)) if len(runs[0].settings) == 1 else ""
-        if len(have) >= 3 and key.rsplit(".", 1)[-1] in REFINING_KEYS:
+        reference, method, order = finest.figures.get(name), plain, None
+        if len(have) >= 3 and _refines_down(key):
             ordered = sorted(have, key=lambda r: -float(r.settings[key]))[-3:]
             h = [float(r.settings[key]) for r in ordered]
             if h[1] > 0 and h[2] > 0 and math.isclose(h[0] / h[1], h[1] / h[2], rel_tol=0.05):

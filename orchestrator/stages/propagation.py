@@ -138,7 +138,8 @@ def _calibrate(case: Case, folder: Path, mass, lines, mu, progress) -> tuple[flo
 
     def measured(raw: dict) -> float | None:
         """The trial's figure; None when the mass never reached the wall."""
-        if raw.get("arrival_time", -1) is None or raw.get("arrival_time", -1) < 0:
+        arrival = raw.get("arrival_time")
+        if arrival is None or arrival < 0:
             return None
         value = raw.get(key)
         return float(value) if value is not None else None
