@@ -12,8 +12,9 @@ point, per inclination a, with the initial block (thickness H0 = 0.1 m):
   mu_N = (p tan(phi) + c) / gamma* + eta_B, p = 0.5 rho g cos(a) H0 (mean pressure of the block),
   gamma* = 1.80 / (0.3 t_arrival)                                   (Eqs. 10, 11);
   beta = (p_b tan(phi) + c) / v*,  p_b = rho g cos(a) H0 (basal pressure), v* = 1.80 / t_arrival
-with t_arrival = 1 s. --bed frictional gives the paper's no-slip bed (does not work: the mass
-smears into a film thinner than one element, see the doc); --mu / --beta override.
+with t_arrival = 1 s. --bed frictional gives the paper's no-slip bed, with the area predictor
+(it runs, but the mass creeps as a viscous current and does not reach the wall in a few seconds;
+docs/propagation-solver.md, "No-slip bed"); --mu / --beta override.
 
     python benchmarks/propagation_flume.py out.png [--h 0.03] [--dt 0.005] [--t-end 3.0]
         [--angles 45 50 55 60 65] [--runout 0.3] [--mu MU] [--beta BETA] [--workdir DIR]
@@ -68,7 +69,7 @@ def flume_case(angle: float, h: float = 0.03, dt: float = 0.005, t_end: float = 
     mu = calibrated_viscosity(angle).equivalent_viscosity if mu is None else mu
     beta = calibrated_slip(angle) if beta is None else beta
     kw = dict(bed=FRICTIONLESS, runout_bed=FRICTIONLESS, bed_slip=beta) if bed == "slip" else \
-        dict(bed=FRICTIONAL, runout_bed=FRICTIONAL, bed_slip=0.0)
+        dict(bed=FRICTIONAL, runout_bed=FRICTIONAL, bed_slip=0.0, propAreaPredictor=True)
     # the node move per step is capped at 0.15 h (propMoveFraction; default 0.3): at 0.3 the
     # impact at 60-65 deg needed a volume correction above the 2 % limit (measured 2.4 %)
     kw.setdefault("propMoveFraction", 0.15)

@@ -132,3 +132,42 @@ def test_flume_hits_the_wall_and_records_the_impact(flume_run):
     assert res["peak_impact_force"] == pytest.approx(1379.0 * G * depth**2 / 2, rel=0.25)
     assert (tmp := __import__("pathlib").Path(folder) / "flow.pvd").is_file()
     assert "flow_0000.vtu" in tmp.read_text()
+
+
+def test_viscous_current_on_a_no_slip_incline_follows_huppert(tmp_path):
+    """The paper's frictional (v = 0) bed: a viscous block released on a 45 deg no-slip incline
+    spreads as a gravity current whose front, in lubrication theory (Huppert 1982, Nature 300,
+    427), is at x_N = (9 A^2 g sin(a) t / (4 nu))^(1/3) from the rear of the mass (A the area per
+    unit width). Measured (h 0.015, dt 0.005, area predictor on): the front, along the incline,
+    is 1.3 / 4.8 / 6.5 % ahead of x_N at t = 1 / 2 / 3 s, and grows as t^0.379 instead of
+    t^(1/3): the tail peels off the bed where the fluid pulls away from it (released nodes), so
+    the mass is shorter and thicker than the similarity profile (docs/propagation-solver.md,
+    "No-slip bed"). Checked: the run ends with its checks, the bed nodes do not move, the move
+    keeps area (predictor), the front within 10 % of x_N and its growth exponent within 0.06 of
+    1/3. The same at h 0.0075 within 0.4 %. The flume cases' slip bed (beta 462 Pa s/m) slides
+    the block as a whole: 79 % ahead of x_N at 0.5 s, 148 % at 1 s; it fails both checks."""
+    rho, mu, angle = 1379.0, 70.3, 45.0
+    folder = tmp_path / "current"
+    res = run_propagation(folder, flume(angle_deg=angle, h=0.015, mu=mu, rho=rho, dt=0.005,
+                                        t_end=3.0, propAreaPredictor=True,
+                                        propMoveFraction=0.15), timeout=300)
+    assert res["checks"]["no_error"] and res["t_end"] == pytest.approx(3.0)
+    assert res["nodes_inside_max"] == 0 and abs(res["mass_error"]) < 0.01
+    assert abs(res["area_budget"]["move"]) < 1e-3 * res["area_initial"]
+    assert abs(res["raw_mass_drift"]) < 0.01
+    assert res["arrival_time"] < 0                      # 1.8 m to go: far from the wall
+    nodes = read_csv(folder / "nodes_final.csv")
+    incline = np.array(nodes["line"]) == 1
+    assert incline.sum() >= 10
+    speed = np.hypot(np.array(nodes["vx"]), np.array(nodes["vy"]))
+    assert np.max(speed[incline]) < 1e-6
+    force = read_csv(folder / "force.csv")
+    t = np.array(force["t"])
+    rear = -(1.8 + 0.3)                                  # the block's rear along the incline
+    front = np.array(force["front"]) - rear              # the front direction is the incline's
+    k = 9 * res["area_initial"] ** 2 * G * math.sin(math.radians(angle)) / (4 * mu / rho)
+    at = {s: front[np.argmin(np.abs(t - s))] for s in (1.0, 2.0, 3.0)}
+    for s, x in at.items():
+        assert x / (k * s) ** (1 / 3) == pytest.approx(1.0, abs=0.10), s
+    exponent = math.log(at[3.0] / at[1.0]) / math.log(3.0)
+    assert exponent == pytest.approx(1 / 3, abs=0.06)
