@@ -146,24 +146,25 @@ def test_viscous_current_on_a_no_slip_incline_follows_huppert(tmp_path):
     keeps area (predictor), the front within 10 % of x_N and its growth exponent within 0.06 of
     1/3. The same at h 0.0075 within 0.4 %. The flume cases' slip bed (beta 462 Pa s/m) slides
     the block as a whole: 79 % ahead of x_N at 0.5 s, 148 % at 1 s; it fails both checks."""
-    rho, mu, angle = 1379.0, 70.3, 45.0
+    rho, mu, angle, travel, box_length = 1379.0, 70.3, 45.0, 1.8, 0.3
     folder = tmp_path / "current"
-    res = run_propagation(folder, flume(angle_deg=angle, h=0.015, mu=mu, rho=rho, dt=0.005,
-                                        t_end=3.0, propAreaPredictor=True,
-                                        propMoveFraction=0.15), timeout=300)
+    res = run_propagation(folder, flume(angle_deg=angle, travel=travel, box_length=box_length,
+                                        h=0.015, mu=mu, rho=rho, dt=0.005, t_end=3.0,
+                                        propAreaPredictor=True, propMoveFraction=0.15),
+                          timeout=300)
     assert res["checks"]["no_error"] and res["t_end"] == pytest.approx(3.0)
     assert res["nodes_inside_max"] == 0 and abs(res["mass_error"]) < 0.01
     assert abs(res["area_budget"]["move"]) < 1e-3 * res["area_initial"]
     assert abs(res["raw_mass_drift"]) < 0.01
     assert res["arrival_time"] < 0                      # 1.8 m to go: far from the wall
     nodes = read_csv(folder / "nodes_final.csv")
-    incline = np.array(nodes["line"]) == 1
+    incline = np.array(nodes["line"]) == 1              # flume()'s second line
     assert incline.sum() >= 10
     speed = np.hypot(np.array(nodes["vx"]), np.array(nodes["vy"]))
     assert np.max(speed[incline]) < 1e-6
     force = read_csv(folder / "force.csv")
     t = np.array(force["t"])
-    rear = -(1.8 + 0.3)                                  # the block's rear along the incline
+    rear = -(travel + box_length)                        # the block's rear along the incline
     front = np.array(force["front"]) - rear              # the front direction is the incline's
     k = 9 * res["area_initial"] ** 2 * G * math.sin(math.radians(angle)) / (4 * mu / rho)
     at = {s: front[np.argmin(np.abs(t - s))] for s in (1.0, 2.0, 3.0)}
