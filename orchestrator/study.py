@@ -60,6 +60,7 @@ class StudyRun:
     status: str = "done"
     error: str = ""
     outcome: str = ""       # the run's checks and warnings, or the message it stopped with
+    damage_class: int | None = None  # the structure stage's class (0, 1, 2), None without it
 
 
 def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = ()) -> dict[str, list]:
@@ -97,14 +98,18 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict
         summary = json.loads(path.read_text()) if path.is_file() else {}
     wall = time.monotonic() - t0
     peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    figures = {}
+    figures, damage_class = {}, None
     for stage, entry in summary.get("stages", {}).items():
         for key in KEY_FIGURES.get(stage, []):
             value = entry.get("figures", {}).get(key)
             if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
                 figures[f"{stage}.{key}"] = float(value)
+        cls = entry.get("figures", {}).get("damage_class")
+        if isinstance(cls, int) and not isinstance(cls, bool):
+            damage_class = cls
     return {"figures": figures, "wall_time": wall, "peak_memory_mb": peak_kb / 1024.0,
-            "status": status, "error": error, "outcome": outcome(summary, error)}
+            "status": status, "error": error, "outcome": outcome(summary, error),
+            "damage_class": damage_class}
 
 
 def outcome(summary: dict, error: str) -> str:
@@ -186,6 +191,7 @@ def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 
             run.peak_memory_mb, run.status, run.error = (result["peak_memory_mb"],
                                                          result["status"], result["error"])
             run.outcome = result.get("outcome", "")
+            run.damage_class = result.get("damage_class")
             echo(f"run {run.index:03d} {run.settings}: {run.status} in {run.wall_time:.1f} s")
     return runs
 
@@ -236,10 +242,38 @@ def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
     return out
 
 
+def class_spread(runs: list[StudyRun]) -> dict | None:
+    """The damage class over the finished runs, against the finest run's: ``by_run`` {index:
+    class}, ``finest_run``, ``finest_class``, ``settled`` (every run gives the finest run's
+    class) and a one-line ``statement``; None when no run has a structure stage. A class is a
+    verdict, not a number: a sweep that gives two classes says the setting decides the
+    verdict, however small the errors of the figures are."""
+    done = [r for r in runs if r.status == "done" and r.damage_class is not None]
+    if not done:
+        return None
+    finest = min(done, key=lambda r: _fineness(r.settings))
+    by_run = {r.index: r.damage_class for r in done}
+    counts = {c: sum(1 for v in by_run.values() if v == c) for c in sorted(set(by_run.values()))}
+    settled = len(counts) == 1
+    spread = ", ".join(f"{c} on {n} run{'s' if n > 1 else ''}" for c, n in counts.items())
+    if settled:
+        statement = f"damage class {finest.damage_class} on every run ({len(done)}): settled by this sweep"
+    else:
+        statement = (f"damage class {spread}; the finest run ({finest.index:03d}) gives "
+                     f"{finest.damage_class}: the class is NOT settled by this sweep, so the "
+                     "verdict depends on the numerical setting (refine further, or report "
+                     "the spread)")
+    return {"by_run": by_run, "finest_run": finest.index, "finest_class": finest.damage_class,
+            "settled": settled, "statement": statement}
+
+
 def recommend(runs: list[StudyRun], errors: dict[str, dict], target: float) -> StudyRun | None:
-    """The cheapest finished run whose every figure's error is below ``target`` (relative)."""
+    """The cheapest finished run whose every figure's error is below ``target`` (relative) and
+    whose damage class, if it has one, is the finest run's."""
+    classes = class_spread(runs)
     ok = [r for r in runs if r.status == "done"
-          and all(e["errors"].get(r.index, math.inf) <= target for e in errors.values())]
+          and all(e["errors"].get(r.index, math.inf) <= target for e in errors.values())
+          and (classes is None or r.damage_class == classes["finest_class"])]
     return min(ok, key=lambda r: r.wall_time) if ok else None
 
 
@@ -251,12 +285,13 @@ def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun 
         writer = csv.writer(fh)
         settings = list(runs[0].settings) if runs else []
         writer.writerow(["run", *settings, "status", "wall_time_s", "peak_memory_mb",
-                         *names, *[f"{n}_rel_error" for n in names], "outcome"])
+                         *names, *[f"{n}_rel_error" for n in names], "damage_class", "outcome"])
         for r in runs:
             writer.writerow([r.index, *[r.settings[k] for k in settings], r.status,
                              f"{r.wall_time:.3f}", f"{r.peak_memory_mb:.1f}",
                              *[r.figures.get(n, "") for n in names],
-                             *[errors[n]["errors"].get(r.index, "") for n in names], r.outcome])
+                             *[errors[n]["errors"].get(r.index, "") for n in names],
+                             "" if r.damage_class is None else r.damage_class, r.outcome])
     json_path = out / "study.json"
     json_path.write_text(json.dumps({
         "target": target,
@@ -264,6 +299,7 @@ def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun 
         "errors": {n: {**e, "errors": {str(k): v for k, v in e["errors"].items()}}
                    for n, e in errors.items()},
         "recommended": best.__dict__ if best else None,
+        "damage_class": class_spread(runs),
     }, indent=2, default=str))
     return csv_path, json_path
 
@@ -271,7 +307,10 @@ def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun 
 def format_table(runs: list[StudyRun], errors: dict) -> str:
     names = sorted(errors)
     settings = list(runs[0].settings) if runs else []
+    classes = class_spread(runs)
     head = ["run", *settings, "time [s]", "mem [MiB]", *[f"{n} (err)" for n in names]]
+    if classes is not None:
+        head.append("class")
     rows = []
     for r in runs:
         cells = [f"{r.index:03d}", *[str(r.settings[k]) for k in settings], f"{r.wall_time:.1f}",
@@ -285,6 +324,8 @@ def format_table(runs: list[StudyRun], errors: dict) -> str:
                 cells.append(f"{value:.4g} (-)")
             else:
                 cells.append(f"{value:.4g} ({100 * err:.2f} %)")
+        if classes is not None:
+            cells.append("-" if r.damage_class is None else str(r.damage_class))
         if r.status != "done":
             cells.append(r.status)
         rows.append(cells)
@@ -295,5 +336,7 @@ def format_table(runs: list[StudyRun], errors: dict) -> str:
         e = errors[n]
         extra = f", observed order {e['order']:.2f}" if e["order"] is not None else ""
         lines.append(f"reference {n} = {e['reference']:.6g} ({e['method']}{extra})")
+    if classes is not None:
+        lines.append(classes["statement"])
     lines += [f"outcome {r.index:03d}: {r.outcome}" for r in runs if r.outcome]
     return "\n".join(lines)

@@ -30,6 +30,30 @@ def test_errors_and_recommendation_pick_the_cheapest_run_within_target():
     assert study.recommend(runs, errors, 1e-6) is None
 
 
+def test_a_sweep_that_changes_the_damage_class_says_so_and_recommends_only_the_finest_class():
+    """The demo scene's sweep of 2026-12-15: class 1 on the coarser flow meshes, 0 on the finest
+    (the load sat lower on the wall). Every figure is within the target on the cheap runs, but
+    a run whose verdict differs from the finest run's is not recommended."""
+    runs = [study.StudyRun(i, {"propagation.mesh_size": h}, {"propagation.arrival_time": a},
+                           wall_time=t, damage_class=c)
+            for i, (h, a, t, c) in enumerate([(0.35, 0.93, 1.0, 1), (0.25, 0.92, 2.0, 1),
+                                              (0.18, 0.92, 4.0, 0)])]
+    errors = study.estimate_errors(runs)
+    classes = study.class_spread(runs)
+    assert classes["finest_run"] == 2 and classes["finest_class"] == 0
+    assert not classes["settled"] and classes["by_run"] == {0: 1, 1: 1, 2: 0}
+    assert "NOT settled" in classes["statement"] and "1 on 2 runs" in classes["statement"]
+    assert study.recommend(runs, errors, 0.05).index == 2
+    table = study.format_table(runs, errors)
+    assert "class" in table.splitlines()[0] and classes["statement"] in table
+    for r in runs:
+        r.damage_class = 1
+    assert study.class_spread(runs)["settled"] and study.recommend(runs, errors, 0.05).index == 0
+    for r in runs:
+        r.damage_class = None
+    assert study.class_spread(runs) is None and "class" not in study.format_table(runs, errors)
+
+
 @pytest.mark.parametrize("key", ["slope.adapt_size", "propagation.wall_mesh_size"])
 def test_the_finest_run_is_the_one_with_the_smallest_local_size(key):
     """Two runs (no Richardson): the reference is the run with the smallest local element size
