@@ -432,6 +432,14 @@ SCHEMA: dict[str, Section] = {
                                "fluid node counts as inside the solid and is projected back; "
                                "keep it below half the thinnest obstacle.", unit="m",
                                default=0.05, low=0.0, low_open=True),
+            "wall_corner_fill": Key("float", "Fill a hole at the base of the impacted wall "
+                                    "(where it meets the ground) by the corner point when the "
+                                    "fluid touches the ground and the wall within 2 elements of "
+                                    "the corner and a node is within this many elements of it "
+                                    "(0: off). At a no-slip wall the flow cannot close such a "
+                                    "hole, and the wall's lowest element then carries no load "
+                                    "(docs/propagation-solver.md).", default=1.25, low=0.0,
+                                    high=3.0),
             "force_window": Key("float", "Width of the moving average for the windowed peak "
                                 "force (so that a remeshing spike is not taken for the peak).",
                                 unit="s", default=0.05, low=0.0),

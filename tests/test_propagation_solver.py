@@ -36,6 +36,33 @@ def test_settled_column_gives_hydrostatic_wall_force_within_3_percent(tmp_path):
     assert force["t"][-1] == pytest.approx(2.0)
 
 
+def _notched_column(fill: float) -> dict:
+    """A 1 m column at rest against a no-slip impacted wall, with a 0.1 m notch at the wall's
+    base (a hole that a free-surface chain of two edges bridges: the flow cannot fill it, as the
+    velocity vanishes at the wall)."""
+    p = settling_box(width=1.0, col_width=1.0, col_height=1.0, h=0.1, mu=1000.0, t_end=0.1,
+                     dt=0.02, propWallCornerFill=fill, propForceWindow=0.02)
+    p.update(propMassX=[0.0, 0.9, 0.95, 1.0, 1.0, 0.0], propMassY=[0.0, 0.0, 0.05, 0.1, 1.0, 1.0])
+    p["propLineType"][1] = 0                    # the wall no-slip, like a building's
+    return p
+
+
+def test_a_hole_at_the_base_of_the_wall_is_filled_and_the_wall_carries_its_load(tmp_path):
+    """Hydrostatic wall force rho g d^2 / 2 (d = area / width) within 3 % once the hole at the
+    wall's base is filled (the volume correction gives the wedge back: 0.5 % of the area); without
+    the fill the lowest 0.1 m of the wall stays dry and the force is 10 % low."""
+    rho = 1000.0
+    filled = run_propagation(tmp_path / "fill", _notched_column(1.25), timeout=240)
+    left = run_propagation(tmp_path / "nofill", _notched_column(0.0), timeout=240)
+    depth = filled["area_final"] / 1.0
+    exact = rho * G * depth**2 / 2
+    assert filled["boundary_corrections"]["wall_corner_holes_filled"] == 1
+    assert filled["final_force"] == pytest.approx(exact, rel=0.03)
+    assert left["boundary_corrections"]["wall_corner_holes_filled"] == 0
+    assert left["final_force"] < 0.95 * exact
+    assert abs(filled["mass_error"]) < 0.01 and filled["nodes_inside_max"] == 0
+
+
 def test_area_predictor_cancels_the_drift_of_the_vertex_move(tmp_path):
     """Moving the vertices by dt v changes the area by dt^2 int det(grad v) even when v is
     discretely divergence-free: a slumping column (the settling box, first 0.4 s) loses 0.15 %

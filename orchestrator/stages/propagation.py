@@ -71,7 +71,7 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propDt": float(prop["time_step"]), "propTEnd": float(prop["end_time"]),
         "propMaxSteps": 1000000, "propMoveFraction": float(prop["move_fraction"]),
         "propSteady": False,
-        "propSolidDepth": float(prop["solid_depth"]), "propSnapTol": 0.05,
+        "propSolidDepth": float(prop["solid_depth"]), "propSnapTol": 0.05, "propWallCornerFill": float(prop["wall_corner_fill"]),
         "propPenalty": 1.0e6, "propRemeshMode": REMESH_CODES[prop["remesh"]], "propMinQual": 0.3,
         "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3,
         "propVolumeCorrection": bool(prop["volume_correction"]),
