@@ -86,7 +86,11 @@ def _cmd_study(args) -> int:
         print("no discretisation setting was varied: the errors are differences from the "
               "first run, and no setting is recommended")
     elif best is None:
-        print(f"no run meets the target error {100 * target:g} %: refine further")
+        classes = study.class_spread(runs)
+        unsettled = classes is not None and not classes["settled"]
+        print(f"no run meets the target error {100 * target:g} %"
+              + (" and gives the finest run's damage class" if unsettled else "")
+              + ": refine further")
     else:
         print(f"recommended (cheapest within {100 * target:g} %): run {best.index:03d} "
               f"{best.settings}, {best.wall_time:.1f} s")
