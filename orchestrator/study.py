@@ -202,6 +202,11 @@ def _fineness(settings: dict) -> tuple:
                  for k, v in settings.items() if refines(k))
 
 
+def _finest(runs: list[StudyRun]) -> StudyRun:
+    """The run with the finest discretisation (smallest refining values)."""
+    return min(runs, key=lambda r: _fineness(r.settings))
+
+
 def richardson(values: Sequence[float], ratio: float) -> tuple[float, float] | None:
     """Extrapolated value and observed order from three runs refined by a constant ``ratio``
     (coarse to fine); None when the differences do not shrink monotonically."""
@@ -218,7 +223,7 @@ def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
     done = [r for r in runs if r.status == "done"]
     if not done:
         return {}
-    finest = min(done, key=lambda r: _fineness(r.settings))
+    finest = _finest(done)
     out = {}
     names = sorted({k for r in done for k in r.figures})
     plain = "finest run" if any(refines(k) for k in finest.settings) else "first run"
@@ -251,7 +256,7 @@ def class_spread(runs: list[StudyRun]) -> dict | None:
     done = [r for r in runs if r.status == "done" and r.damage_class is not None]
     if not done:
         return None
-    finest = min(done, key=lambda r: _fineness(r.settings))
+    finest = _finest(done)
     by_run = {r.index: r.damage_class for r in done}
     counts = {c: sum(1 for v in by_run.values() if v == c) for c in sorted(set(by_run.values()))}
     settled = len(counts) == 1
