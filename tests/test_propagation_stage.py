@@ -73,7 +73,7 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
 def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, value, figure,
                                                                      tmp_path):
     """[propagation.calibration]: a target the first trial already meets (the 0.05 m flume
-    arrives at 2.27 s with a windowed peak of 39.4 N/m) takes one run in calibration/trial-0/,
+    arrives at 2.27 s with a windowed peak of 39.6 N/m) takes one run in calibration/trial-0/,
     whose files become the stage's."""
     case = load_case(CASES / "flume-45" / "case.toml",
                      ["propagation.mesh_size=0.05", "propagation.snapshots=0",
