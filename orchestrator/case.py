@@ -423,7 +423,10 @@ SCHEMA: dict[str, Section] = {
                                   "drift of the explicit vertex move (second order per step); "
                                   "off by default: it removes a -1 % drift of the flumes that "
                                   "offsets the +2 % of the contact corrections, which then "
-                                  "exceed correction_limit (docs/propagation-solver.md).",
+                                  "exceed correction_limit. With corner_hold the 45 and 55 deg "
+                                  "flumes run within it, the 60 and 65 deg ones still not: "
+                                  "closing a fold of the tail's free surface adds 1.3-1.9 % "
+                                  "(docs/propagation-solver.md).",
                                   default=False),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,
@@ -440,6 +443,15 @@ SCHEMA: dict[str, Section] = {
                                     "hole, and the wall's lowest element then carries no load "
                                     "(docs/propagation-solver.md).", default=1.25, low=0.0,
                                     high=3.0),
+            "corner_hold": Key("bool", "Hold a fluid node at a concave corner of two boundary "
+                               "lines (where they meet at more than 20 deg; velocity 0, as "
+                               "v.n = 0 on both lines demands) and merge the nodes that crowd "
+                               "it. Keeps the corner filled: on the 45 deg flume 2 inner-corner "
+                               "fills instead of 11, and the contact corrections add +0.3 % "
+                               "of the area instead of +1.9 %; but the corner node's "
+                               "stagnation delays the front "
+                               "passing it (arrival +4.5 % at h 0.03 m, +3.4 % at 0.02 m; "
+                               "docs/propagation-solver.md).", default=False),
             "force_window": Key("float", "Width of the moving average for the windowed peak "
                                 "force (so that a remeshing spike is not taken for the peak).",
                                 unit="s", default=0.05, low=0.0),

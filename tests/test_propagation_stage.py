@@ -67,6 +67,35 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
     assert error["refined"] < error["uniform"]
 
 
+def test_corner_hold_keeps_the_foot_of_the_incline_filled(tmp_path):
+    """propagation.corner_hold on the 45 deg flume at 0.05 m. The node in the corner at the foot
+    of the incline is held (velocity 0) instead of creeping off it with the flow, so the corner
+    is filled once instead of again and again (measured 1 fill against 8), nodes crowding it
+    are merged, and the contact corrections (projection, snaps, re-meshes) move a third of the
+    area they move without it (0.9 % against 2.3 % of the area, as absolute sums). The price:
+    the front stagnates at the held node (arrival 2.40 s against 2.27 s)."""
+
+    runs = {}
+    for hold in (False, True):
+        case = load_case(CASES / "flume-45" / "case.toml",
+                         ["propagation.mesh_size=0.05", "propagation.snapshots=0",
+                          f"propagation.corner_hold={'true' if hold else 'false'}"])
+        fig = propagation.run(case, tmp_path / str(hold)).figures
+        assert fig["checks"]["ok"], (hold, fig.get("warnings"))
+        runs[hold] = fig
+    off, on = runs[False], runs[True]
+    assert on["boundary_corrections"]["inner_corners_filled"] <= 2
+    assert off["boundary_corrections"]["inner_corners_filled"] >= 4
+    assert on["boundary_corrections"]["corner_pileups_merged"] > 0
+    assert off["boundary_corrections"]["corner_pileups_merged"] == 0
+
+    def contact(fig):
+        return sum(abs(fig["area_budget"][k]) for k in ("project", "snap", "remesh")) / fig["area_initial"]
+
+    assert contact(on) < 0.6 * contact(off)
+    assert off["arrival_time"] < on["arrival_time"] < 1.1 * off["arrival_time"]
+
+
 @pytest.mark.parametrize("target, value, figure", [
     ("target_arrival", 2.3, "arrival_time"),
     ("target_peak_force", 40.0, "peak_impact_force_windowed")])

@@ -73,7 +73,9 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propSteady": False,
         "propSolidDepth": float(prop["solid_depth"]), "propSnapTol": 0.05,
         "propWallCornerFill": float(prop["wall_corner_fill"]),
-        "propPenalty": 1.0e6, "propRemeshMode": REMESH_CODES[prop["remesh"]], "propMinQual": 0.3,
+        "propPenalty": 1.0e6,
+        "propCornerHoldAngle": 20.0 if prop["corner_hold"] else 90.0,  # deg; 90: none held
+        "propRemeshMode": REMESH_CODES[prop["remesh"]], "propMinQual": 0.3,
         "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3,
         "propVolumeCorrection": bool(prop["volume_correction"]),
         "propAreaPredictor": bool(prop["area_predictor"]),
