@@ -71,9 +71,9 @@ def test_corner_hold_keeps_the_foot_of_the_incline_filled(tmp_path):
     """propagation.corner_hold on the 45 deg flume at 0.05 m. The node in the corner at the foot
     of the incline is held (velocity 0) instead of creeping off it with the flow, so the corner
     is filled once instead of again and again (measured 1 fill against 8), nodes crowding it
-    are merged, and the contact corrections (projection, snaps, re-meshes) move a third of the
-    area they move without it (0.9 % against 2.3 % of the area, as absolute sums). The price:
-    the front stagnates at the held node (arrival 2.40 s against 2.27 s)."""
+    are merged, and the contact corrections (projection, snaps, re-meshes, summed as absolute
+    values) move less than half the area they move without it (1.2 % against 3.0 % of the
+    area). The price: the front stagnates at the held node (arrival 2.40 s against 2.27 s)."""
 
     runs = {}
     for hold in (False, True):
