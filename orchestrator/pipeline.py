@@ -98,6 +98,15 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
                 f"t = {prop.figures.get('t_end', 0):.4g} s, before propagation.end_time "
                 f"({prop.figures.get('stop_reason', '')}): raise run.time_limit or coarsen "
                 "propagation.mesh_size, and rerun")
+        if not prop.figures.get("checks", {}).get("completed", True):
+            raise HandOverError(
+                f"the propagation stopped at t = {prop.figures.get('t_end', 0):.4g} s, before "
+                f"propagation.end_time ({prop.figures.get('stop_reason', '')}): the flow had hit "
+                f"the building, but its force so far ("
+                f"{prop.figures.get('peak_impact_force_windowed', 0) / 1e3:.4g} kN/m, windowed) "
+                "need not be its peak, and a damage class from it could be too mild: raise "
+                "run.time_limit or coarsen propagation.mesh_size, and rerun (the flow's results "
+                f"so far are kept in {prop.folder})")
         if prop.figures.get("arrival_time", -1) < 0:
             raise NothingToDo("the flow did not reach the building's wall within "
                               "propagation.end_time: no impact load, the building is not hit "
@@ -146,8 +155,12 @@ def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
 
 
 def _reusable(entry: dict | None, fingerprint: str) -> bool:
+    """Whether a stage's earlier run can stand for this one: finished, same inputs, its result
+    on disk, and not cut short by the wall-clock limit (run.time_limit is not an input of the
+    fingerprint, so a rerun with a longer limit must not get the cut run back)."""
     return bool(entry) and entry.get("status") == "done" \
         and entry.get("fingerprint") == fingerprint \
+        and entry.get("figures", {}).get("checks", {}).get("completed", True) is not False \
         and (Path(entry.get("folder", "")) / "result.json").is_file()
 
 

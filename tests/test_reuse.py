@@ -195,3 +195,28 @@ def test_a_flow_cut_short_before_arrival_is_a_failed_hand_over_not_a_miss(tmp_pa
         "stop_reason": "wall-clock limit propWallTimeLimit = 2160 s reached at t = 96.9 s"})
     with pytest.raises(pipeline.HandOverError, match="raise run.time_limit"):
         pipeline._hand_over("structure", {"propagation": cut}, case)
+
+
+def test_a_flow_cut_short_after_arrival_is_a_failed_hand_over_not_a_verdict(tmp_path):
+    """A flow stopped by the wall-clock limit after it hit the building has a force so far, not
+    its peak (the demo scene on a uniform 0.15 m mesh: cut at 1.64 s, windowed 72.0 kN/m, peak
+    near 2.9 s): the structure is not run on it, and the message names run.time_limit."""
+    case = load_case(CASES / "flume-65-wall" / "case.toml")
+    cut = StageResult("propagation", tmp_path, {
+        "arrival_time": 0.98, "t_end": 1.64, "peak_impact_force_windowed": 71963.0,
+        "checks": {"completed": False},
+        "stop_reason": "wall-clock limit propWallTimeLimit = 810 s reached at t = 1.64 s"})
+    with pytest.raises(pipeline.HandOverError, match=r"71\.96 kN/m.*need not be its peak.*"
+                                                     r"raise run\.time_limit"):
+        pipeline._hand_over("structure", {"propagation": cut}, case)
+
+
+def test_a_stage_cut_by_the_wall_clock_limit_is_not_reused(tmp_path):
+    """run.time_limit is not in a stage's fingerprint, so a rerun with a longer limit would
+    otherwise get the cut run back (found with the demo scene on a 0.15 m mesh)."""
+    (tmp_path / "result.json").write_text("{}")
+    entry = {"status": "done", "fingerprint": "f", "folder": str(tmp_path),
+             "figures": {"checks": {"completed": True}}}
+    assert pipeline._reusable(entry, "f")
+    entry["figures"]["checks"]["completed"] = False
+    assert not pipeline._reusable(entry, "f")

@@ -217,8 +217,10 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
     checks = raw.get("checks", {})
     if checks and not checks.get("ok", False):
         failed = [k for k, v in checks.items() if k != "ok" and not v]
+        advice = ("raise run.time_limit or coarsen propagation.mesh_size" if failed == ["completed"]
+                  else "try a smaller propagation.time_step or move_fraction, or a finer mesh")
         warnings.append(f"run checks failed: {', '.join(failed)} ({raw.get('stop_reason', '')}); "
-                        "try a smaller propagation.time_step or move_fraction, or a finer mesh")
+                        f"{advice}")
     return StageResult(NAME, folder, figures,
                        timings={"prepare": t_prep, "freefem": elapsed},
                        files=files, warnings=warnings)
