@@ -423,10 +423,12 @@ SCHEMA: dict[str, Section] = {
                                   "drift of the explicit vertex move (second order per step); "
                                   "off by default: it removes a -1 % drift of the flumes that "
                                   "offsets the +2 % of the contact corrections, which then "
-                                  "exceed correction_limit. With corner_hold the 45 and 55 deg "
-                                  "flumes run within it, the 60 and 65 deg ones still not: "
-                                  "closing a fold of the tail's free surface adds 1.3-1.9 % "
-                                  "(docs/propagation-solver.md).",
+                                  "exceed correction_limit. With it a pinch of the free surface "
+                                  "is closed in the outline instead of re-triangulated (whose "
+                                  "fill of the notch the drift offset). With corner_hold too "
+                                  "the 45, 55 and 60 deg flumes run within the limit, the 65 deg "
+                                  "one not: after the impact its projections onto the wall "
+                                  "lose 3.4 % (docs/propagation-solver.md).",
                                   default=False),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,

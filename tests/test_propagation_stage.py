@@ -96,6 +96,24 @@ def test_corner_hold_keeps_the_foot_of_the_incline_filled(tmp_path):
     assert off["arrival_time"] < on["arrival_time"] < 1.1 * off["arrival_time"]
 
 
+@pytest.mark.slow
+def test_a_pinch_of_the_tail_is_closed_without_filling_the_notch(tmp_path):
+    """The 60 deg flume with area_predictor (and corner_hold): at 0.92 s the mouth of a slit at
+    the neck between the tail's bulb and the body closes (two free-surface nodes 2.7 mm apart,
+    the edges either side crossing). Re-triangulated, the alpha shape filled the whole notch
+    (+1.34 % of the area at once) and, with the move's drift cancelled, the run stopped on the
+    2 % correction limit at 1.13 s. The pinch is cut off in the outline instead: measured 2
+    pinches, no re-triangulation, correction -1.13 % (about 110 s)."""
+    case = load_case(CASES / "flume-60" / "case.toml",
+                     ["propagation.snapshots=0", "propagation.area_predictor=true",
+                      "propagation.corner_hold=true"])
+    fig = propagation.run(case, tmp_path / "flow").figures
+    assert fig["checks"]["ok"], fig.get("warnings")
+    assert fig["boundary_corrections"]["surface_pinches_closed"] >= 1
+    assert fig["n_retriangulations"] == 0
+    assert abs(fig["volume_correction_total"]) < 0.015
+
+
 @pytest.mark.parametrize("target, value, figure", [
     ("target_arrival", 2.3, "arrival_time"),
     ("target_peak_force", 40.0, "peak_impact_force_windowed")])
