@@ -5,9 +5,9 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.slidepm-setup
 
-.PHONY: setup freefem demo test test-slow clean
+.PHONY: setup freefem plugins demo test test-slow clean
 
-setup: freefem $(STAMP)
+setup: freefem $(STAMP) plugins
 
 freefem:
 	@tools/install-freefem.sh
@@ -17,6 +17,11 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	@touch $(STAMP)
+
+# the compiled kernels of freefem_scripts/plugins (ff-c++ from libfreefem++-dev); rebuilt when
+# their source changes, and on a run's first use if this was skipped
+plugins: freefem $(STAMP)
+	@$(BIN)/python -c 'from orchestrator.freefem import build_plugins; build_plugins()'
 
 demo: setup
 	$(BIN)/slidepm run demo-scene

@@ -14,6 +14,7 @@ import re
 import shutil
 import signal
 import subprocess
+import tempfile
 import threading
 import time
 from dataclasses import dataclass
@@ -23,6 +24,9 @@ from typing import Callable, Mapping, Sequence
 PACKAGE_ROOT = Path(__file__).resolve().parent.parent
 SCRIPTS_DIR = PACKAGE_ROOT / "freefem_scripts"
 LIB_DIR = SCRIPTS_DIR / "lib"
+#: Our compiled FreeFEM plugins: their C++ sources, and build/ where ff-c++ puts the .so files.
+PLUGIN_DIR = SCRIPTS_DIR / "plugins"
+PLUGIN_BUILD_DIR = PLUGIN_DIR / "build"
 
 #: Where Debian and Ubuntu put FreeFEM's plugins and its ``.idp`` library; their
 #: ``/etc/freefem++.pref`` points elsewhere, so we set the paths ourselves.
@@ -102,10 +106,11 @@ def find_freefem() -> str:
     raise FreeFemNotFound()
 
 
-def freefem_environment(extra_include: Sequence[Path] = ()) -> dict[str, str]:
+def freefem_environment(extra_include: Sequence[Path] = (),
+                        extra_load: Sequence[Path] = ()) -> dict[str, str]:
     """The process environment with FF_LOADPATH and FF_INCLUDEPATH set (separator ``;``)."""
     env = dict(os.environ)
-    load = [d for d in SYSTEM_LOAD_DIRS if Path(d).is_dir()]
+    load = [str(p) for p in extra_load] + [d for d in SYSTEM_LOAD_DIRS if Path(d).is_dir()]
     include = [str(p) for p in extra_include] + [str(LIB_DIR)]
     include += [d for d in SYSTEM_INCLUDE_DIRS if Path(d).is_dir()]
     if env.get("FF_LOADPATH"):
@@ -218,15 +223,105 @@ def resolve_script(name: str, override_dirs: Sequence[Path] = ()) -> Path:
     return candidate
 
 
-def _copy_library(workdir: Path) -> None:
+_INCLUDE = re.compile(r'^\s*include\s+"([^"]+)"', re.MULTILINE)
+_LOAD = re.compile(r'^\s*load\s+"([^"]+)"', re.MULTILINE)
+
+
+def included_library(text: str) -> dict[str, str]:
+    """The lib/*.idp files a FreeFEM script includes, directly or through another one."""
+    found: dict[str, str] = {}
+    pending = _INCLUDE.findall(text)
+    while pending:
+        name = pending.pop()
+        path = LIB_DIR / name
+        if name in found or not path.is_file():
+            continue  # params.idp and system files are not ours
+        found[name] = path.read_text()
+        pending += _INCLUDE.findall(found[name])
+    return found
+
+
+def loaded_plugins(text: str) -> dict[str, str]:
+    """Our plugins (name -> C++ source) that a script loads, directly or through lib/."""
+    texts = [text] + list(included_library(text).values())
+    names = {name for t in texts for name in _LOAD.findall(t)}
+    return {name: (PLUGIN_DIR / f"{name}.cpp").read_text()
+            for name in sorted(names) if (PLUGIN_DIR / f"{name}.cpp").is_file()}
+
+
+class PluginBuildError(FreeFemNotFound):
+    """One of our C++ plugins could not be compiled with ff-c++."""
+
+    kind = "plugin build failed"
+
+    def __init__(self, name: str, detail: str):
+        self.script = PLUGIN_DIR / f"{name}.cpp"
+        self.returncode = None
+        self.error_line = detail
+        self.log_path = PLUGIN_BUILD_DIR / f"{name}.log"
+        RuntimeError.__init__(
+            self,
+            f"the FreeFEM plugin {self.script} could not be built with ff-c++ ({detail}); it "
+            f"comes with libfreefem++-dev: run `make setup` (or sudo apt-get install "
+            f"libfreefem++-dev), see {self.log_path}")
+
+
+def build_plugin(name: str) -> Path:
+    """The compiled ``name.so`` of ``plugins/name.cpp``, built with ff-c++ when it is missing or
+    older than its source (a stamp holds the source's hash). Safe when runs start in parallel:
+    the build is locked and the library replaced atomically."""
+    import fcntl
+    import hashlib
+
+    source = PLUGIN_DIR / f"{name}.cpp"
+    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+    PLUGIN_BUILD_DIR.mkdir(parents=True, exist_ok=True)
+    library = PLUGIN_BUILD_DIR / f"{name}.so"
+    stamp = PLUGIN_BUILD_DIR / f"{name}.sha256"
+
+    def fresh() -> bool:
+        return library.is_file() and stamp.is_file() and stamp.read_text().strip() == digest
+
+    if fresh():
+        return library
+    with open(PLUGIN_BUILD_DIR / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if fresh():
+            return library
+        compiler = shutil.which("ff-c++")
+        if compiler is None:
+            raise PluginBuildError(name, "ff-c++ is not on PATH")
+        with tempfile.TemporaryDirectory(dir=PLUGIN_BUILD_DIR) as tmp:
+            shutil.copy2(source, Path(tmp) / source.name)
+            log_path = PLUGIN_BUILD_DIR / f"{name}.log"
+            with open(log_path, "w") as log:
+                proc = subprocess.run([compiler, source.name], cwd=tmp, stdout=log,
+                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+            built = Path(tmp) / f"{name}.so"
+            if proc.returncode != 0 or not built.is_file():
+                raise PluginBuildError(name, f"ff-c++ returned {proc.returncode}")
+            os.replace(built, library)
+        stamp.write_text(digest + "\n")
+    return library
+
+
+def build_plugins() -> list[Path]:
+    """Every plugin of plugins/*.cpp, built when stale (``make setup`` calls this)."""
+    return [build_plugin(source.stem) for source in sorted(PLUGIN_DIR.glob("*.cpp"))]
+
+
+def _copy_library(workdir: Path, script_text: str) -> None:
+    """lib/*.idp and the plugins the script loads, into the run folder's lib/."""
     target = workdir / "lib"
     target.mkdir(exist_ok=True)
     for idp in LIB_DIR.glob("*.idp"):
         shutil.copy2(idp, target / idp.name)
+    for name in loaded_plugins(script_text):
+        shutil.copy2(build_plugin(name), target / f"{name}.so")
 
 
 def _write_rerun(workdir: Path, script_name: str, executable: str) -> None:
-    load = ";".join(d for d in SYSTEM_LOAD_DIRS if Path(d).is_dir())
+    load = ";".join(["lib"] + [d for d in SYSTEM_LOAD_DIRS if Path(d).is_dir()])
     include = ";".join(["lib"] + [d for d in SYSTEM_INCLUDE_DIRS if Path(d).is_dir()])
     text = (
         "#!/bin/sh\n"
@@ -260,10 +355,10 @@ def run_script(
     (workdir / "result.json").unlink(missing_ok=True)  # never read an earlier run's result
     target = workdir / script_name
     shutil.copy2(source, target)
-    _copy_library(workdir)
+    _copy_library(workdir, source.read_text())
     _write_rerun(workdir, script_name, executable)
     log_path = workdir / log_name
-    env = freefem_environment(extra_include=[workdir / "lib"])
+    env = freefem_environment(extra_include=[workdir / "lib"], extra_load=[workdir / "lib"])
     cmd = [executable, "-nw", "-v", "0", script_name]
 
     start = time.monotonic()

@@ -16,7 +16,6 @@ import dataclasses
 import datetime as _dt
 import hashlib
 import json
-import re
 import shutil
 import time
 from pathlib import Path
@@ -26,7 +25,7 @@ from shapely.geometry import LineString
 
 from . import __version__, coupling, figures, geometry
 from .case import Case, slope_outline
-from .freefem import LIB_DIR, FreeFemError, resolve_script
+from .freefem import FreeFemError, included_library, loaded_plugins, resolve_script
 from .stages import propagation, seepage, slope, structure
 from .stages.base import StageResult
 
@@ -123,23 +122,6 @@ def _jsonable(value):
     raise TypeError(f"cannot fingerprint {type(value).__name__}")
 
 
-_INCLUDE = re.compile(r'^\s*include\s+"([^"]+)"', re.MULTILINE)
-
-
-def included_library(text: str) -> dict[str, str]:
-    """The lib/*.idp files a FreeFEM script includes, directly or through another one."""
-    found: dict[str, str] = {}
-    pending = _INCLUDE.findall(text)
-    while pending:
-        name = pending.pop()
-        path = LIB_DIR / name
-        if name in found or not path.is_file():
-            continue  # params.idp and system files are not ours
-        found[name] = path.read_text()
-        pending += _INCLUDE.findall(found[name])
-    return found
-
-
 def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
     """SHA-256 of everything a stage's result depends on (see the module docstring)."""
     script = resolve_script(STAGE_MODULES[stage].SCRIPT, [case.folder]).read_text()
@@ -150,6 +132,9 @@ def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
         "script": script,
         "library": included_library(script),
     }
+    plugins = loaded_plugins(script)
+    if plugins:  # the C++ a stage runs is an input too (only the propagation loads any)
+        material["plugins"] = plugins
     text = json.dumps(material, sort_keys=True, default=_jsonable)
     return hashlib.sha256(text.encode()).hexdigest()
 

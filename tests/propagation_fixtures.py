@@ -34,7 +34,7 @@ def default_params() -> dict:
         "propRemeshMode": 4, "propMinQual": 0.3, "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3, "propVolumeCorrection": True,
         "propCorrMaxTotal": 0.02, "propWallTimeLimit": 0.0, "propAreaPredictor": False, "propPinch": False,
         "propForceWindow": 0.05, "propFrontDirX": 1.0, "propFrontDirY": 0.0,
-        "propVtkEvery": 0, "propProgressEvery": 50,
+        "propVtkEvery": 0, "propProgressEvery": 50, "propLinesKernel": 1,
     }
 
 

@@ -87,6 +87,9 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propForceWindow": float(prop["force_window"]),
         "propFrontDirX": 1.0, "propFrontDirY": 0.0,
         "propVtkEvery": int(prop["snapshots"]), "propProgressEvery": 50,
+        # the compiled boundary-line kernels (plugins/slidepm_lines.cpp); 0 runs their FreeFEM
+        # definitions, same bits, several times slower
+        "propLinesKernel": 1,
     }
     params.update(line_params(lines))
     return params

@@ -1,0 +1,309 @@
+// SLIDE-PM: compiled kernels for the propagation stage's boundary lines.
+//
+// Each function here is the compiled twin of a FreeFEM function or loop of
+// lib/propagation_lines.idp (named at each function), which stays the readable definition and
+// is what the script runs with `propLinesKernel = 0`. Written as P1 expressions over 19 lines,
+// those loops took three quarters of the demo scene's step time (interpolating one expression
+// costs about 0.1 ms; the solve of a step 0.1 s). The arithmetic is written in the same order as
+// the FreeFEM expressions, without fused multiply-adds, so that both give the same bits
+// (tests/test_propagation_kernels.py runs a flume with each and compares).
+//
+// Lines are passed packed, LINE_PACK numbers per line (lib/propagation_lines.idp, propLinePack):
+//   x0 y0 x1 y1 tx ty nx ny length prev_convex next_convex type
+// with (nx, ny) the unit normal into the fluid, prev_convex / next_convex the index of the
+// neighbouring line at a convex solid corner at the start / end of the line, -1 if none, and
+// type 0 frictional, 1 frictionless (propLineType).
+// Node arrays X, Y are the vertex coordinates (m); lengths are in m.
+// Built with ff-c++ by orchestrator.freefem.build_plugin (make setup, or the first run that loads
+// it) into plugins/build/, and copied into each run folder's lib/.
+#pragma GCC optimize("fp-contract=off")
+#include "ff++.hpp"
+#include "AFunction_ext.hpp"
+
+using namespace Fem2D;
+
+namespace {
+
+const int LINE_PACK = 12;
+
+struct Line {
+  double x0, y0, x1, y1, tx, ty, nx, ny, len;
+  long prevConvex, nextConvex;
+  int type;
+};
+
+Line lineAt(const KN<double> &pack, long k) {
+  const double *p = &pack[LINE_PACK * k];
+  Line l;
+  l.x0 = p[0]; l.y0 = p[1]; l.x1 = p[2]; l.y1 = p[3];
+  l.tx = p[4]; l.ty = p[5]; l.nx = p[6]; l.ny = p[7]; l.len = p[8];
+  l.prevConvex = long(p[9] < 0 ? -1 : p[9] + 0.5);
+  l.nextConvex = long(p[10] < 0 ? -1 : p[10] + 0.5);
+  l.type = int(p[11] + 0.5);
+  return l;
+}
+
+long lineCount(const KN<double> &pack) { return pack.N() / LINE_PACK; }
+
+// propDist / propAlong
+inline double distOf(const Line &l, double x, double y) { return (x - l.x0) * l.nx + (y - l.y0) * l.ny; }
+inline double alongOf(const Line &l, double x, double y) { return (x - l.x0) * l.tx + (y - l.y0) * l.ty; }
+
+void checkSizes(const KN<double> &X, const KN<double> &Y, const KN<double> &pack, const char *who) {
+  if (X.N() != Y.N()) ExecError((std::string(who) + ": X and Y differ in size").c_str());
+  if (pack.N() % LINE_PACK != 0) ExecError((std::string(who) + ": line pack size is not a multiple of 12").c_str());
+}
+
+// One pass of propProjectCrossed: for every vertex on the solid side of some line (deeper than
+// tolOn, within solidDepth, within the segment extended by ext; beyond an end at a convex solid
+// corner only if behind the neighbour too), the displacement onto the nearest such line.
+// par = [tolOn, solidDepth, ext]. Output: CX, CY (m), info[0] = vertices caught beyond a segment
+// end. Returns the number of vertices to move.
+long projectPass(KN<double> *const &pX, KN<double> *const &pY, KN<double> *const &pL,
+                 KN<double> *const &pPar, KN<double> *const &pCX, KN<double> *const &pCY,
+                 KN<double> *const &pInfo) {
+  const KN<double> &X = *pX, &Y = *pY, &L = *pL, &par = *pPar;
+  checkSizes(X, Y, L, "slpmProjectPass");
+  const double tolOn = par[0], solidDepth = par[1], ext = par[2];
+  const long n = X.N(), nl = lineCount(L);
+  pCX->resize(n); pCY->resize(n); pInfo->resize(1);
+  long nhit = 0, nslip = 0;
+  for (long i = 0; i < n; i++) {
+    const double x = X[i], y = Y[i];
+    long best = -1;
+    double bestPen = 1.0e30, bestDist = 0;
+    int slip = 0;
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double dd = distOf(l, x, y), ss = alongOf(l, x, y);
+      bool cand = (dd < -tolOn) && (dd > -solidDepth) && (ss > -ext) && (ss < l.len + ext);
+      if (cand && l.prevConvex >= 0 && ss < 0) cand = distOf(lineAt(L, l.prevConvex), x, y) < -tolOn;
+      if (cand && l.nextConvex >= 0 && ss > l.len) cand = distOf(lineAt(L, l.nextConvex), x, y) < -tolOn;
+      if (cand && -dd < bestPen) {
+        best = k; bestPen = -dd; bestDist = dd;
+        slip = (ss < 0) + (ss > l.len);
+      }
+    }
+    if (best >= 0) {
+      const Line l = lineAt(L, best);
+      (*pCX)[i] = (-bestDist) * l.nx;
+      (*pCY)[i] = (-bestDist) * l.ny;
+      nhit++;
+      nslip += slip;
+    } else {
+      (*pCX)[i] = 0; (*pCY)[i] = 0;
+    }
+  }
+  (*pInfo)[0] = double(nslip);
+  return nhit;
+}
+
+// propSnapApproaching: free vertices (LA < 0) within tolSnap on the fluid side of a line, within
+// the segment, moving towards it this step (UX, UY: the step's displacement) or any with
+// snapAll, are moved onto the first such line. par = [tolOn, tolSnap, snapAll].
+// Output CXY (m): the n x-displacements, then the n y-displacements (FreeFEM's operators take at
+// most 8 arguments). Returns the number of vertices to snap.
+long snapApproaching(KN<double> *const &pX, KN<double> *const &pY, KN<double> *const &pUX,
+                     KN<double> *const &pUY, KN<double> *const &pLA, KN<double> *const &pL,
+                     KN<double> *const &pPar, KN<double> *const &pCXY) {
+  const KN<double> &X = *pX, &Y = *pY, &UX = *pUX, &UY = *pUY, &LA = *pLA, &L = *pL, &par = *pPar;
+  checkSizes(X, Y, L, "slpmSnap");
+  const double tolOn = par[0], tolSnap = par[1], snapAll = par[2];
+  const long n = X.N(), nl = lineCount(L);
+  pCXY->resize(2 * n);
+  KN<double> &C = *pCXY;
+  long count = 0;
+  for (long i = 0; i < n; i++) {
+    C[i] = 0; C[n + i] = 0;
+    if (!(LA[i] < -0.5)) continue;
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double dd = distOf(l, X[i], Y[i]), ss = alongOf(l, X[i], Y[i]);
+      const bool towards = ((UX[i] * l.nx + UY[i] * l.ny) < 0) + snapAll > 0.5;
+      if (dd >= 0 && dd < tolSnap && ss > -tolOn && ss < l.len + tolOn && towards) {
+        C[i] = (-dd) * l.nx; C[n + i] = (-dd) * l.ny;
+        count++;
+        break;
+      }
+    }
+  }
+  return count;
+}
+
+// propAssignLines (its first loop): a vertex within 10 tolOn of a line and within its segment
+// (extended by 10 tolOn) is on it; the first such line goes to LA, the second to LB, -1 if
+// none; vertices with KF >= 0.5 (released this step) stay free. par = [tolOn].
+long assignLines(KN<double> *const &pX, KN<double> *const &pY, KN<double> *const &pKF,
+                 KN<double> *const &pL, KN<double> *const &pPar, KN<double> *const &pLA,
+                 KN<double> *const &pLB) {
+  const KN<double> &X = *pX, &Y = *pY, &KF = *pKF, &L = *pL, &par = *pPar;
+  checkSizes(X, Y, L, "slpmAssignLines");
+  const double tol = 10 * par[0];
+  const long n = X.N(), nl = lineCount(L);
+  pLA->resize(n); pLB->resize(n);
+  long onAny = 0;
+  for (long i = 0; i < n; i++) {
+    double la = -1, lb = -1;
+    if (KF[i] < 0.5)
+      for (long k = 0; k < nl; k++) {
+        const Line l = lineAt(L, k);
+        const double dd = distOf(l, X[i], Y[i]), ss = alongOf(l, X[i], Y[i]);
+        if (std::abs(dd) < tol && ss > -tol && ss < l.len + tol) {
+          if (la < -0.5) la = double(k);
+          else if (lb < -0.5) lb = double(k);
+        }
+      }
+    (*pLA)[i] = la; (*pLB)[i] = lb;
+    onAny += (la > -0.5);
+  }
+  return onAny;
+}
+
+// propCountInside: vertices strictly inside an obstacle (deeper than insideTol behind a line,
+// within solidDepth, strictly within its segment). par = [insideTol, solidDepth].
+long countInside(KN<double> *const &pX, KN<double> *const &pY, KN<double> *const &pL,
+                 KN<double> *const &pPar) {
+  const KN<double> &X = *pX, &Y = *pY, &L = *pL, &par = *pPar;
+  checkSizes(X, Y, L, "slpmCountInside");
+  const double insideTol = par[0], solidDepth = par[1];
+  const long n = X.N(), nl = lineCount(L);
+  long count = 0;
+  for (long i = 0; i < n; i++)
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double dd = distOf(l, X[i], Y[i]), ss = alongOf(l, X[i], Y[i]);
+      if (dd < -insideTol && dd > -solidDepth && ss > insideTol && ss < l.len - insideTol) { count++; break; }
+    }
+  return count;
+}
+
+// propEdgeLabel: the label of a boundary edge from its midpoint (xm, ym): 10 + k for the last
+// line k within tolSnap of it (within the segment, extended by tolOn), else 1 (free surface).
+// par = [tolSnap, tolOn].
+long edgeLabel(const double &xm, const double &ym, KN<double> *const &pL, KN<double> *const &pPar) {
+  const KN<double> &L = *pL, &par = *pPar;
+  const double tolSnap = par[0], tolOn = par[1];
+  long lab = 1;
+  for (long k = 0, nl = lineCount(L); k < nl; k++) {
+    const Line l = lineAt(L, k);
+    const double dm = distOf(l, xm, ym), sm = alongOf(l, xm, ym);
+    if (std::abs(dm) < tolSnap && sm > -tolOn && sm < l.len + tolOn) lab = 10 + k;
+  }
+  return lab;
+}
+
+// propFindEdgeCuts: boundary edges (E: x0 y0 x1 y1 per edge) whose quarter points or midpoint
+// lie inside an obstacle (deeper than cutDepthTol behind a line, within solidDepth, strictly
+// within the segment by insideTol); for each, the line end point nearest to the edge midpoint
+// goes to CX, CY. par = [cutDepthTol, solidDepth, insideTol]. Returns the number of such edges.
+long edgeCuts(KN<double> *const &pE, KN<double> *const &pL, KN<double> *const &pPar,
+              KN<double> *const &pCX, KN<double> *const &pCY) {
+  const KN<double> &E = *pE, &L = *pL, &par = *pPar;
+  if (E.N() % 4 != 0) ExecError("slpmEdgeCuts: the edge pack size is not a multiple of 4");
+  const double cutDepthTol = par[0], solidDepth = par[1], insideTol = par[2];
+  const long ne = E.N() / 4, nl = lineCount(L);
+  std::vector<double> cx, cy;
+  for (long e = 0; e < ne; e++) {
+    const double x0 = E[4 * e], y0 = E[4 * e + 1], x1 = E[4 * e + 2], y1 = E[4 * e + 3];
+    bool cut = false;
+    for (int q = 1; q < 4 && !cut; q++) {
+      const double xm = x0 + 0.25 * q * (x1 - x0), ym = y0 + 0.25 * q * (y1 - y0);
+      for (long k = 0; k < nl && !cut; k++) {
+        const Line l = lineAt(L, k);
+        const double dm = distOf(l, xm, ym), sm = alongOf(l, xm, ym);
+        cut = dm < -cutDepthTol && dm > -solidDepth && sm > insideTol && sm < l.len - insideTol;
+      }
+    }
+    if (!cut) continue;
+    const double xm = 0.5 * (x0 + x1), ym = 0.5 * (y0 + y1);
+    double bd = 1e30, bx = 0, by = 0;
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double d0 = (l.x0 - xm) * (l.x0 - xm) + (l.y0 - ym) * (l.y0 - ym);
+      const double d1 = (l.x1 - xm) * (l.x1 - xm) + (l.y1 - ym) * (l.y1 - ym);
+      if (d0 < bd) { bd = d0; bx = l.x0; by = l.y0; }
+      if (d1 < bd) { bd = d1; bx = l.x1; by = l.y1; }
+    }
+    cx.push_back(bx); cy.push_back(by);
+  }
+  const long n = long(cx.size());
+  pCX->resize(n); pCY->resize(n);
+  for (long j = 0; j < n; j++) { (*pCX)[j] = cx[j]; (*pCY)[j] = cy[j]; }
+  return n;
+}
+
+// The volume correction's guard (propagation.edp): a free vertex within h on the fluid side of
+// a line (within the segment extended by h) is not pushed towards it: the component of its
+// corrective move (CX, CY, modified in place) along the line's normal is removed when it points
+// into the line, line after line. par = [h, tolOn]. Returns the number of components removed.
+long keepOffLines(KN<double> *const &pX, KN<double> *const &pY, KN<double> *const &pCX,
+                  KN<double> *const &pCY, KN<double> *const &pL, KN<double> *const &pPar) {
+  const KN<double> &X = *pX, &Y = *pY, &L = *pL, &par = *pPar;
+  checkSizes(X, Y, L, "slpmKeepOffLines");
+  KN<double> &CX = *pCX, &CY = *pCY;
+  if (CX.N() != X.N() || CY.N() != X.N()) ExecError("slpmKeepOffLines: CX, CY differ in size from X");
+  const double h = par[0], tolOn = par[1];
+  const long n = X.N(), nl = lineCount(L);
+  long removed = 0;
+  for (long k = 0; k < nl; k++) {
+    const Line l = lineAt(L, k);
+    for (long i = 0; i < n; i++) {
+      const double dd = distOf(l, X[i], Y[i]), ss = alongOf(l, X[i], Y[i]);
+      const double cn = CX[i] * l.nx + CY[i] * l.ny;
+      if (dd < h && dd > -tolOn && ss > -h && ss < l.len + h && cn < 0) {
+        CX[i] = CX[i] - cn * l.nx; CY[i] = CY[i] - cn * l.ny;
+        removed++;
+      }
+    }
+  }
+  return removed;
+}
+
+// The nodal fields of the constraint state for propSolve: for vertices with the line indices LA
+// and LB (-1 = free), F[0 .. n) = 1 on a frictional line (else 0), F[n ..) = on a frictionless
+// line through LA, F[2n ..) through LB, then the normals of LA (x, y) and of LB (x, y): 7 n
+// values, zero where there is no line. Returns the number of constrained vertices.
+long lineFields(KN<double> *const &pLA, KN<double> *const &pLB, KN<double> *const &pL,
+                KN<double> *const &pF) {
+  const KN<double> &LA = *pLA, &LB = *pLB, &L = *pL;
+  if (LA.N() != LB.N()) ExecError("slpmLineFields: LA and LB differ in size");
+  const long n = LA.N(), nl = lineCount(L);
+  pF->resize(7 * n);
+  KN<double> &F = *pF;
+  long constrained = 0;
+  for (long i = 0; i < n; i++) {
+    double fr = 0, sa = 0, sb = 0, nax = 0, nay = 0, nbx = 0, nby = 0;
+    const long a = LA[i] > -0.5 ? long(LA[i] + 0.5) : -1, b = LB[i] > -0.5 ? long(LB[i] + 0.5) : -1;
+    if (a >= nl || b >= nl) ExecError("slpmLineFields: a line index beyond the lines");
+    if (a >= 0) {
+      const Line l = lineAt(L, a);
+      if (l.type == 0) fr = 1; else sa = 1;
+      nax = l.nx; nay = l.ny;
+    }
+    if (b >= 0) {
+      const Line l = lineAt(L, b);
+      if (l.type == 0) fr = 1; else sb = 1;
+      nbx = l.nx; nby = l.ny;
+    }
+    constrained += (a >= 0 || b >= 0);
+    F[i] = fr; F[n + i] = sa; F[2 * n + i] = sb;
+    F[3 * n + i] = nax; F[4 * n + i] = nay; F[5 * n + i] = nbx; F[6 * n + i] = nby;
+  }
+  return constrained;
+}
+
+}  // namespace
+
+static void InitSlidepmLines() {
+  typedef KN<double> *pA;
+  Global.Add("slpmProjectPass", "(", new OneOperator7_<long, pA, pA, pA, pA, pA, pA, pA>(projectPass));
+  Global.Add("slpmSnap", "(", new OneOperator8_<long, pA, pA, pA, pA, pA, pA, pA, pA>(snapApproaching));
+  Global.Add("slpmAssignLines", "(", new OneOperator7_<long, pA, pA, pA, pA, pA, pA, pA>(assignLines));
+  Global.Add("slpmCountInside", "(", new OneOperator4_<long, pA, pA, pA, pA>(countInside));
+  Global.Add("slpmEdgeLabel", "(", new OneOperator4_<long, double, double, pA, pA>(edgeLabel));
+  Global.Add("slpmEdgeCuts", "(", new OneOperator5_<long, pA, pA, pA, pA, pA>(edgeCuts));
+  Global.Add("slpmLineFields", "(", new OneOperator4_<long, pA, pA, pA, pA>(lineFields));
+  Global.Add("slpmKeepOffLines", "(", new OneOperator6_<long, pA, pA, pA, pA, pA, pA>(keepOffLines));
+}
+
+LOADFUNC(InitSlidepmLines)
