@@ -1,14 +1,16 @@
 #!/usr/bin/env python3
 """Re-run reference cases and record their current values in cases/NAME/reference.json.
 
-    .venv/bin/python tools/record-reference.py [--coarse] flume-45 demo-scene ...
+    .venv/bin/python tools/record-reference.py [--coarse] [--out ROOT] flume-45 demo-scene ...
 
 Keeps each quantity's tolerances and the file's note and flags; prints old -> new for every
 quantity, so the commit that changes a reference can say how far each value moved and why.
 With --coarse, records the file's "coarse" variant instead (the case with the keys of
 coarse.set overridden; its quantities default to a copy of the full ones). All cases of one
 call run under one output root, so a case whose stages match an earlier one's copies them (the
-Wenjia building variants after wenjia-event).
+Wenjia building variants after wenjia-event). With --out ROOT the cases run under ROOT instead
+of a temporary folder, so stages whose inputs match an earlier run there are reused (the values
+are the same: a stage is reused only when its fingerprint is).
 
 Re-record only after a deliberate change of a solver or of a case, never to make a failing
 regression test pass without knowing why it failed.
@@ -56,9 +58,20 @@ def record(name: str, out_root: Path, coarse: bool) -> None:
 if __name__ == "__main__":
     args = sys.argv[1:]
     coarse_variant = "--coarse" in args
+    out = None
+    if "--out" in args:
+        at = args.index("--out")
+        if at + 1 >= len(args):
+            raise SystemExit(__doc__)
+        out = Path(args[at + 1])
+        del args[at:at + 2]
     names = [a for a in args if a != "--coarse"]
     if not names:
         raise SystemExit(__doc__)
-    with tempfile.TemporaryDirectory() as tmp:
+    if out is not None:
         for case_name in names:
-            record(case_name, Path(tmp), coarse_variant)
+            record(case_name, out, coarse_variant)
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            for case_name in names:
+                record(case_name, Path(tmp), coarse_variant)
