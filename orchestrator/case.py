@@ -426,9 +426,8 @@ SCHEMA: dict[str, Section] = {
                                   "exceed correction_limit. With it a pinch of the free surface "
                                   "is closed in the outline instead of re-triangulated (whose "
                                   "fill of the notch the drift offset). With corner_hold too "
-                                  "the 45, 55 and 60 deg flumes run within the limit, the 65 deg "
-                                  "one not: after the impact its projections onto the wall "
-                                  "lose 3.4 % (docs/propagation-solver.md).",
+                                  "all five flumes run within the limit, their corrections "
+                                  "within 1.3 % of the area (docs/propagation-solver.md).",
                                   default=False),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,
@@ -447,7 +446,8 @@ SCHEMA: dict[str, Section] = {
                                     high=3.0),
             "corner_hold": Key("bool", "Hold a fluid node at a concave corner of two boundary "
                                "lines (where they meet at more than 20 deg; velocity 0, as "
-                               "v.n = 0 on both lines demands) and merge the nodes that crowd "
+                               "v.n = 0 on both lines demands), stop a node sliding along "
+                               "a line past it at the corner, and merge the nodes that crowd "
                                "it. Keeps the corner filled: on the 45 deg flume 2 inner-corner "
                                "fills instead of 11, and the contact corrections add +0.3 % "
                                "of the area instead of +1.9 %; but the corner node's "

@@ -114,6 +114,24 @@ def test_a_pinch_of_the_tail_is_closed_without_filling_the_notch(tmp_path):
     assert abs(fig["volume_correction_total"]) < 0.015
 
 
+def test_a_node_sliding_into_a_held_corner_stops_there(tmp_path):
+    """The 65 deg flume with corner_hold and area_predictor. A node on the incline next to the
+    held corner at its foot moved down the incline past the corner, below the runout, was
+    projected up, slid back along the runout behind the incline, was projected again, and so
+    on every step from 1.2 to 2.2 s: each projection cut a sliver, 3.4 % of the area in all, and
+    the run stopped on the 2 % correction limit at 2.22 s. Now a node moving along a line past a
+    held corner stops at the corner (corner_stops). Measured: 2 stops, projection -0.10 %,
+    correction -1.26 %, the run completes (about 30 s)."""
+    case = load_case(CASES / "flume-65" / "case.toml",
+                     ["propagation.snapshots=0", "propagation.area_predictor=true",
+                      "propagation.corner_hold=true"])
+    fig = propagation.run(case, tmp_path / "flow").figures
+    assert fig["checks"]["ok"] and fig["checks"]["completed"], fig.get("warnings")
+    assert fig["boundary_corrections"]["corner_stops"] >= 1
+    assert abs(fig["area_budget"]["project"]) < 0.005 * fig["area_initial"]
+    assert abs(fig["volume_correction_total"]) < 0.015
+
+
 @pytest.mark.parametrize("target, value, figure", [
     ("target_arrival", 2.3, "arrival_time"),
     ("target_peak_force", 40.0, "peak_impact_force_windowed")])
