@@ -8,6 +8,8 @@ failure into a :class:`FreeFemError` quoting FreeFEM's own error line.
 """
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import math
 import os
 import re
@@ -270,9 +272,6 @@ def build_plugin(name: str) -> Path:
     """The compiled ``name.so`` of ``plugins/name.cpp``, built with ff-c++ when it is missing or
     older than its source (a stamp holds the source's hash). Safe when runs start in parallel:
     the build is locked and the library replaced atomically."""
-    import fcntl
-    import hashlib
-
     source = PLUGIN_DIR / f"{name}.cpp"
     digest = hashlib.sha256(source.read_bytes()).hexdigest()
     PLUGIN_BUILD_DIR.mkdir(parents=True, exist_ok=True)
