@@ -420,15 +420,15 @@ SCHEMA: dict[str, Section] = {
                                      "along their normals (logged).", default=True),
             "area_predictor": Key("bool", "Give the continuity equation the right-hand side "
                                   "-dt det(grad v) of the last step, which cancels the area "
-                                  "drift of the explicit vertex move (second order per step); "
-                                  "off by default: it removes a -1 % drift of the flumes that "
-                                  "offsets the +2 % of the contact corrections, which then "
-                                  "exceed correction_limit. With it a pinch of the free surface "
-                                  "is closed in the outline instead of re-triangulated (whose "
-                                  "fill of the notch the drift offset). With corner_hold too "
-                                  "all five flumes run within the limit, their corrections "
-                                  "within 1.3 % of the area (docs/propagation-solver.md).",
-                                  default=False),
+                                  "drift of the explicit vertex move (second order per step), "
+                                  "and close a pinch of the free surface in the outline instead "
+                                  "of re-triangulating it. Its error at a 0.02 s step is that "
+                                  "of 0.005 s without it on the demo scene. Off, the move's "
+                                  "drift (-1 % on the flumes) offsets part of the contact "
+                                  "corrections; with corner_hold too all five flumes keep "
+                                  "their corrections within 1.3 % of the area "
+                                  "(docs/propagation-solver.md).",
+                                  default=True),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,
                                     low=0.0, low_open=True, high=1.0),
@@ -448,12 +448,12 @@ SCHEMA: dict[str, Section] = {
                                "lines (where they meet at more than 20 deg; velocity 0, as "
                                "v.n = 0 on both lines demands), stop a node sliding along "
                                "a line past it at the corner, and merge the nodes that crowd "
-                               "it. Keeps the corner filled: on the 45 deg flume 2 inner-corner "
-                               "fills instead of 11, and the contact corrections add +0.3 % "
-                               "of the area instead of +1.9 %; but the corner node's "
-                               "stagnation delays the front "
-                               "passing it (arrival +4.5 % at h 0.03 m, +3.4 % at 0.02 m; "
-                               "docs/propagation-solver.md).", default=False),
+                               "it. Keeps the corner filled: on cases/flume-45 1 inner-corner "
+                               "fill instead of 9, and the contact corrections move 0.9 % "
+                               "of the area instead of 2.5 %; the corner node's stagnation "
+                               "delays the front passing it a little (arrival +4.1 %; "
+                               "docs/propagation-solver.md).",
+                               default=True),
             "force_window": Key("float", "Width of the moving average for the windowed peak "
                                 "force (so that a remeshing spike is not taken for the peak).",
                                 unit="s", default=0.05, low=0.0),

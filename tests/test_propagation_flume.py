@@ -105,11 +105,6 @@ def test_wall_time_limit_stops_cleanly(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "since the inertia change of 2026-12-15 (lumped + bounded bubble mass, docs/propagation-"
-    "solver.md) the benchmark's 50 deg set-up stops at 1.49 s on the 2 % volume-correction limit "
-    "after its impact (+3.2 % correction, 9 nodes inside the obstacle at the stop); the other four "
-    "angles and cases/flume-50 pass their checks (issue 4: mass drift)"))
 def test_flume_sweep_trends(tmp_path):
     """The five inclinations (paper Sect. 3): every run passes its checks; the peak grows with
     the inclination and comes sooner; the residual is near the hydrostatic force of the deposit
@@ -127,5 +122,6 @@ def test_flume_sweep_trends(tmp_path):
     assert all(b < a for a, b in zip(arrivals, arrivals[1:])), arrivals
     assert all(b < a for a, b in zip(tpeak, tpeak[1:])), tpeak
     resid = [r["residual_force"] for r in res]
-    # measured spread 19 % (48.8-59.3 N/m); the level-surface estimates themselves spread 13 %
-    assert (max(resid) - min(resid)) / np.mean(resid) < 0.25, resid
+    # measured spread 14 % (51.1-58.8 N/m, 2026-12-17); the level-surface estimates themselves
+    # spread 13 %
+    assert (max(resid) - min(resid)) / np.mean(resid) < 0.2, resid

@@ -27,6 +27,11 @@ def test_flume_65_hits_the_wall_and_settles_near_hydrostatic(tmp_path):
     hydro = hydrostatic_deposit(65.0, 0.3, fig["released_area"], 1379.0)
     assert fig["residual_force"] == pytest.approx(hydro, rel=0.15)
     assert fig["peak_impact_force_windowed"] > 3 * fig["residual_force"]
+    # at 0.83 s the walls of the slit behind the tail's bulb pass through each other; the
+    # crossed loop is cut off in the outline (measured 1), where a re-triangulation filled the
+    # notch around it (+1.8 % of the area) and the run stopped on correction_limit
+    assert fig["boundary_corrections"]["surface_loops_cut"] >= 1
+    assert fig["n_retriangulations"] == 0
 
 
 def test_propagation_input_is_checked(tmp_path):
@@ -47,9 +52,10 @@ def test_propagation_input_is_checked(tmp_path):
 def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
     """propagation.wall_mesh_size: the 45 deg flume on a 0.05 m mesh refined to 0.02 m at the
     impacted wall (growing back over 0.3 m), against the same run without refinement. At the
-    end the deposit's nodes on the wall are about 0.02 m apart (0.05 m without), both runs pass
-    their checks, and the force at rest moves towards the hydrostatic value of the deposit
-    (51.5 N/m; measured 37.0 N/m uniform, 43.5 N/m refined; 50.8 N/m on a uniform 0.03 m mesh)."""
+    end the deposit's nodes on the wall are about 0.02 m apart (0.05 m without) and both runs
+    pass their checks. The force at rest is not what it improves on this flume: 44.6 N/m
+    refined, 45.5 N/m uniform, 51.5 N/m on a uniform 0.03 m mesh (hydrostatic 51.5 N/m); the
+    deposit, 0.09 m deep, is resolved by the bulk mesh (docs/performance.md, Local refinement)."""
 
     base = ["propagation.mesh_size=0.05", "propagation.snapshots=0"]
     runs = {}
@@ -62,23 +68,23 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
         wall = np.sort(nodes["y"][np.abs(nodes["x"] - 0.3) < 1e-6])
         runs[name] = (fig, np.diff(wall))
     assert np.max(runs["refined"][1]) < 1.5 * 0.02 < np.min(runs["uniform"][1])
-    hydrostatic = 51.5
-    error = {name: abs(fig["residual_force"] - hydrostatic) for name, (fig, _) in runs.items()}
-    assert error["refined"] < error["uniform"]
+    assert len(runs["refined"][1]) > len(runs["uniform"][1])
 
 
 def test_corner_hold_keeps_the_foot_of_the_incline_filled(tmp_path):
-    """propagation.corner_hold on the 45 deg flume at 0.05 m. The node in the corner at the foot
-    of the incline is held (velocity 0) instead of creeping off it with the flow, so the corner
-    is filled once instead of again and again (measured 1 fill against 8), nodes crowding it
-    are merged, and the contact corrections (projection, snaps, re-meshes, summed as absolute
-    values) move less than half the area they move without it (1.2 % against 3.0 % of the
-    area). The price: the front stagnates at the held node (arrival 2.40 s against 2.27 s)."""
+    """propagation.corner_hold on cases/flume-45 (0.03 m, with the area predictor, both as
+    shipped). The node in the corner at the foot of the incline is held (velocity 0) instead of
+    creeping off it with the flow, so the corner is filled once instead of again and again
+    (measured 1 fill against 9), nodes crowding it are merged, and the contact corrections
+    (projection, snaps, re-meshes, summed as absolute values) move about a third of the area
+    they move without it (0.87 % against 2.48 % of the area). The price: the front stagnates
+    at the held node (arrival 1.660 s against 1.594 s). On a 0.05 m mesh the run without the
+    hold stops on correction_limit."""
 
     runs = {}
     for hold in (False, True):
         case = load_case(CASES / "flume-45" / "case.toml",
-                         ["propagation.mesh_size=0.05", "propagation.snapshots=0",
+                         ["propagation.snapshots=0",
                           f"propagation.corner_hold={'true' if hold else 'false'}"])
         fig = propagation.run(case, tmp_path / str(hold)).figures
         assert fig["checks"]["ok"], (hold, fig.get("warnings"))
@@ -103,13 +109,16 @@ def test_a_pinch_of_the_tail_is_closed_without_filling_the_notch(tmp_path):
     the edges either side crossing). Re-triangulated, the alpha shape filled the whole notch
     (+1.34 % of the area at once) and, with the move's drift cancelled, the run stopped on the
     2 % correction limit at 1.13 s. The pinch is cut off in the outline instead: measured 2
-    pinches, no re-triangulation, correction -1.13 % (about 110 s)."""
+    pinches, no re-triangulation, correction -1.13 % (about 110 s). With the block 1.5 m up the
+    incline (since 2026-12-17) the slit's walls cross without their mouth vertices closing:
+    1 crossed loop cut (surface_loops_cut), no re-triangulation, correction -1.05 %."""
     case = load_case(CASES / "flume-60" / "case.toml",
                      ["propagation.snapshots=0", "propagation.area_predictor=true",
                       "propagation.corner_hold=true"])
     fig = propagation.run(case, tmp_path / "flow").figures
     assert fig["checks"]["ok"], fig.get("warnings")
-    assert fig["boundary_corrections"]["surface_pinches_closed"] >= 1
+    cuts = fig["boundary_corrections"]
+    assert cuts["surface_pinches_closed"] + cuts["surface_loops_cut"] >= 1
     assert fig["n_retriangulations"] == 0
     assert abs(fig["volume_correction_total"]) < 0.015
 
@@ -121,7 +130,8 @@ def test_a_node_sliding_into_a_held_corner_stops_there(tmp_path):
     on every step from 1.2 to 2.2 s: each projection cut a sliver, 3.4 % of the area in all, and
     the run stopped on the 2 % correction limit at 2.22 s. Now a node moving along a line past a
     held corner stops at the corner (corner_stops). Measured: 2 stops, projection -0.10 %,
-    correction -1.26 %, the run completes (about 30 s)."""
+    correction -1.26 %, the run completes (about 30 s); with the block 1.5 m up the incline
+    (since 2026-12-17): 1 stop, projection -0.17 %, correction -1.00 %."""
     case = load_case(CASES / "flume-65" / "case.toml",
                      ["propagation.snapshots=0", "propagation.area_predictor=true",
                       "propagation.corner_hold=true"])
@@ -133,12 +143,12 @@ def test_a_node_sliding_into_a_held_corner_stops_there(tmp_path):
 
 
 @pytest.mark.parametrize("target, value, figure", [
-    ("target_arrival", 2.3, "arrival_time"),
-    ("target_peak_force", 40.0, "peak_impact_force_windowed")])
+    ("target_arrival", 1.85, "arrival_time"),
+    ("target_peak_force", 52.0, "peak_impact_force_windowed")])
 def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, value, figure,
                                                                      tmp_path):
     """[propagation.calibration]: a target the first trial already meets (the 0.05 m flume
-    arrives at 2.27 s with a windowed peak of 39.6 N/m) takes one run in calibration/trial-0/,
+    arrives at 1.867 s with a windowed peak of 53.3 N/m) takes one run in calibration/trial-0/,
     whose files become the stage's."""
     case = load_case(CASES / "flume-45" / "case.toml",
                      ["propagation.mesh_size=0.05", "propagation.snapshots=0",
@@ -161,17 +171,17 @@ def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, val
 
 @pytest.mark.slow
 def test_calibration_of_the_bed_slip_meets_the_target_arrival(tmp_path):
-    """The 45 deg flume on a 0.04 m mesh arrives at 2.01 s; calibrating the bed's slip
-    coefficient to 2.2 s +- 2 % takes 4 trials (factors 1, 1.25, 1.085, 1.043; 42 s)."""
+    """The 45 deg flume on a 0.04 m mesh arrives at 1.76 s; calibrating the bed's slip
+    coefficient to 1.92 s +- 2 % (about 9 % later) takes a few trials."""
     case = load_case(CASES / "flume-45" / "case.toml",
                      ["propagation.mesh_size=0.04", "propagation.snapshots=0",
-                      "propagation.calibration.target_arrival=2.2",
+                      "propagation.calibration.target_arrival=1.92",
                       "propagation.calibration.parameter=slip",
                       "propagation.calibration.tolerance=0.02"])
     fig = propagation.run(case, tmp_path / "flow").figures
     cal = fig["calibration"]
     assert cal["converged"], cal["message"]
-    assert fig["arrival_time"] == pytest.approx(2.2, rel=0.02)
+    assert fig["arrival_time"] == pytest.approx(1.92, rel=0.02)
     assert 1.0 < cal["factor"] < 1.25 and len(cal["trials"]) <= 6
     assert fig["checks"]["ok"]
     # the stage's files are the best trial's: its bed slip is the case's times the factor

@@ -73,12 +73,13 @@ def write_case(folder: Path, data: dict) -> Path:
 # ---------------------------------------------------------------------------------------------
 # the flume for any angle
 # ---------------------------------------------------------------------------------------------
-def flume(angle: float = 45.0, *, front: float = 1.8, length: float = 0.3,
+def flume(angle: float = 45.0, *, front: float | None = None, length: float = 0.3,
           thickness: float = BLOCK_H, runout: float = 0.3, incline: float | None = None,
           wall_height: float = 0.3, obstacle: float = 0.1, floor: float = 1.0) -> dict:
     """The keys of [propagation] that depend on the flume's geometry: the released block
     (``length`` x ``thickness`` on the incline, its front ``front`` m up the incline from its
-    foot), the lines (back of the box, incline, runout of ``runout`` m, the obstacle's face
+    foot; by default 1.80 m - runout, so that the front travels Eq. 10's 1.80 m to the wall),
+    the lines (back of the box, incline, runout of ``runout`` m, the obstacle's face
     (the wall), top and back, the floor behind it) and the per-angle calibration of
     cases/flume-*: Bingham mean pressure rho g cos(a) H / 2 and Navier bed slip
     rho g cos(a) H tan(41 deg) / (1.8 m / 1 s), with H = 0.1 m (the cases' block). With the
@@ -86,6 +87,7 @@ def flume(angle: float = 45.0, *, front: float = 1.8, length: float = 0.3,
 
     runout = 0 puts the wall at the foot of the incline: the fluid's corner between incline and
     wall is then 90 - angle degrees."""
+    front = DESIGN_PATH - runout if front is None else front
     a = math.radians(angle)
     up = np.array([-math.cos(a), math.sin(a)])      # along the incline, uphill
     nrm = np.array([math.sin(a), math.cos(a)])      # the incline's normal, into the fluid

@@ -111,12 +111,17 @@ def verify_claims(fig, folder, case) -> list[str]:
             wrong.append(f"no node inside claimed: nodes_inside_max {fig['nodes_inside_max']}, "
                          f"{deep} final nodes inside the flume's solid")
     if checks["force_finite_nonnegative"]:
+        # as the solver defines it: the wall cannot pull the fluid, so the total normal force
+        # (pressure + viscous) stays above -5 % of its largest value; the pressure part alone
+        # may not (a viscous mass stopping at the wall, or a step cut to 1e-7 s before a stop)
         f = history["force"] if history else np.zeros(1)
+        total = f + history["viscous"] if history else np.zeros(1)
         peak = fig["peak_impact_force"]
-        if not (np.all(np.isfinite(f)) and peak >= 0 and fig["residual_force"] >= 0
-                and fig["peak_impact_force_windowed"] >= 0 and f.min() >= -0.05 * peak
+        if not (np.all(np.isfinite(total)) and peak >= 0 and fig["residual_force"] >= 0
+                and fig["peak_impact_force_windowed"] >= 0 and total.min() >= -0.05 * total.max()
                 and abs(f.max() - peak) <= 1e-9 * max(peak, 1.0)):
-            wrong.append(f"force check claimed: peak {peak}, history {f.min()} .. {f.max()}")
+            wrong.append(f"force check claimed: peak {peak}, total force {total.min()} .. "
+                         f"{total.max()}")
     if checks["completed"]:
         if abs(fig["t_end"] - prop["end_time"]) > 1e-9 * prop["end_time"]:
             wrong.append(f"completed claimed at t = {fig['t_end']} s of {prop['end_time']} s")
@@ -202,11 +207,15 @@ def test_propagation_extreme_finishes_with_checks_or_says_why(name, tmp_path):
         if not fig["checks"]["completed"]:
             assert fig["stop_reason"], "stopped early without a reason"
     if name.startswith("time step"):
-        # the automatic limit caps the step far below the requested 0.5 s, and no node travels
-        # more than 1.5 x move_fraction of its element (the redo threshold) in a step; the
-        # longest edge stays below 2 h (the remeshing's stretch trigger)
-        assert fig["dt_max"] < 0.1, fig["dt_max"]
+        # every step stays within its automatic limit, which caps it far below the requested
+        # 0.5 s while the mass moves (faster than 0.1 m/s; at rest, at the end, the limit lets
+        # it grow: 0.11 s in the last step), and no node travels more than 1.5 x move_fraction
+        # of its element (the redo threshold) in a step; the longest edge stays below 2 h (the
+        # remeshing's stretch trigger)
         hist = read_columns(folder / "force.csv")
+        assert (hist["dt"] <= hist["dt_limit"] * (1 + 1e-9)).all()
+        moving = hist["max_speed"] > 0.1
+        assert moving.sum() > 10 and hist["dt"][moving].max() < 0.1, hist["dt"][moving].max()
         prop = case.section("propagation")
         travel = hist["max_speed"] * hist["dt"]
         assert travel.max() <= 1.5 * prop["move_fraction"] * 2 * prop["mesh_size"], travel.max()
