@@ -426,7 +426,7 @@ SCHEMA: dict[str, Section] = {
                                   "of 0.005 s without it on the demo scene. Off, the move's "
                                   "drift (-1 % on the flumes) offsets part of the contact "
                                   "corrections; with corner_hold too all five flumes keep "
-                                  "their corrections within 1.3 % of the area "
+                                  "their corrections within 1.1 % of the area "
                                   "(docs/propagation-solver.md).",
                                   default=True),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
