@@ -236,6 +236,13 @@ STRUCT_LOAD = Section(
                                low=0.0),
         "pressure": Key("list_float", "Impact pressure at those heights (linear in between, zero "
                         "outside).", unit="Pa", optional=True, low=0.0),
+        "plateau": Key("float", "Coupled runs: the impact's pressure distributions whose "
+                       "windowed force is within this fraction of the windowed peak are "
+                       "candidates; besides the windowed peak's own, the structure carries the "
+                       "one whose resultant sits highest on the wall and the one whose resultant "
+                       "sits lowest (each scaled to the windowed peak force), and the most severe "
+                       "verdict counts. 0: the windowed peak's distribution alone.",
+                       default=0.0, low=0.0, high=0.5),
         "pressure_file": Key("str", "Instead of the two lists: a CSV file (path relative to the "
                              "case file) with columns height [m], pressure [Pa] and one header "
                              "line, e.g. a propagation run's pressure_at_peak.csv.",
@@ -429,6 +436,13 @@ SCHEMA: dict[str, Section] = {
                                   "their corrections within 1.1 % of the area "
                                   "(docs/propagation-solver.md).",
                                   default=True),
+            "carry_bubble": Key("bool", "Keep the bubble part of the P1b velocity from one step "
+                                "to the next while the mesh keeps its triangles, so that the "
+                                "inertia acts on the whole velocity and a step dissipates only "
+                                "its backward-Euler share. False drops it every step and gives "
+                                "the bubble a bounded mass instead, which loses the bubble's "
+                                "energy each step: a fast, low-viscosity flow is then braked "
+                                "(docs/propagation-solver.md, energy budget).", default=False),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,
                                     low=0.0, low_open=True, high=1.0),

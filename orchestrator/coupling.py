@@ -185,19 +185,16 @@ def trailing_force_average(t, force, dt, window: float) -> np.ndarray:
     return out
 
 
-def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
-                           n_heights: int = 41) -> tuple[np.ndarray, np.ndarray]:
-    """The wall pressure averaged over the force window that gives the windowed peak.
-
-    ``wall_pressure_csv`` holds the propagation solver's wall nodes at every step in contact
-    (step, t [s], dt [s], height [m], pressure [Pa]); the average is weighted by the time steps
-    over the steps with window_end - window < t <= window_end, the same trailing window as the
-    windowed peak force, and a step's pressure is 0 above its highest wet node. Returns heights
-    above the wall's base [m] (from 0 to the highest wet node in the window) and pressures [Pa].
-    A zero window gives the profile of the step at ``window_end``."""
+def _read_wall_pressure(wall_pressure_csv):
     data = np.genfromtxt(wall_pressure_csv, delimiter=",", names=True, ndmin=1)
     if data.size == 0:
         raise ValueError(f"{wall_pressure_csv}: no step in contact with the wall")
+    return data
+
+
+def _window_profile(data, window_end: float, window: float, n_heights: int
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """windowed_wall_pressure on the rows of wall_pressure.csv already read."""
     t = np.asarray(data["t"], float)
     tol = 1e-9 * max(1.0, abs(window_end))
     if window > 0:
@@ -220,6 +217,81 @@ def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
         total += rows["dt"][0] * profile
         weight += rows["dt"][0]
     return grid, total / weight
+
+
+def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
+                           n_heights: int = 41) -> tuple[np.ndarray, np.ndarray]:
+    """The wall pressure averaged over the force window that gives the windowed peak.
+
+    ``wall_pressure_csv`` holds the propagation solver's wall nodes at every step in contact
+    (step, t [s], dt [s], height [m], pressure [Pa]); the average is weighted by the time steps
+    over the steps with window_end - window < t <= window_end, the same trailing window as the
+    windowed peak force, and a step's pressure is 0 above its highest wet node. Returns heights
+    above the wall's base [m] (from 0 to the highest wet node in the window) and pressures [Pa].
+    A zero window gives the profile of the step at ``window_end``."""
+    return _window_profile(_read_wall_pressure(wall_pressure_csv), window_end, window, n_heights)
+
+
+def resultant_height(heights, pressures) -> float:
+    """Height [m] above the wall's base of the resultant of a pressure table, linear between its
+    points as the structure applies it (first moment over force, both exact)."""
+    h, p = np.asarray(heights, float), np.asarray(pressures, float)
+    dh, p0, dp = np.diff(h), p[:-1], np.diff(p)
+    force = float(np.sum(dh * (p0 + dp / 2)))
+    moment = float(np.sum(dh * (p0 * h[:-1] + (p0 * dh + dp * h[:-1]) / 2 + dp * dh / 3)))
+    return moment / force if force > 0 else 0.0
+
+
+@dataclass(frozen=True)
+class LoadCandidate:
+    """A pressure distribution on the impacted wall that the structure is to carry."""
+
+    name: str  # "windowed peak", "highest resultant", "lowest resultant"
+    window_end: float  # s, end of its force window
+    windowed_force: float  # N/m, the windowed force of that window
+    resultant_height: float  # m above the wall's base
+    heights: list[float]  # m above the wall's base
+    pressures: list[float]  # Pa
+
+
+def plateau_load_candidates(force_csv, wall_pressure_csv, window: float, peak_time: float,
+                            tolerance: float, n_heights: int = 41) -> list[LoadCandidate]:
+    """The distinct pressure distributions of an impact's force plateau that bound its load.
+
+    Every trailing force window (width ``window`` [s]) whose windowed force is within
+    ``tolerance`` (a fraction) of the windowed peak is a candidate; its pressure distribution is
+    the window's time-weighted mean (windowed_wall_pressure). Returned: the windowed peak's own
+    (window ending at ``peak_time`` [s]), then the candidate whose resultant sits highest on the
+    wall and the one whose resultant sits lowest, where they differ from those before by more
+    than 1 % of the wetted height. Which instant of a noisy plateau has the largest force is
+    chance; the shapes the plateau goes through are not, and the worst of them is the load."""
+    data = _read_wall_pressure(wall_pressure_csv)
+
+    def candidate(name: str, end: float, force: float) -> LoadCandidate:
+        heights, pressures = _window_profile(data, end, window, n_heights)
+        return LoadCandidate(name, float(end), float(force), resultant_height(heights, pressures),
+                             [float(h) for h in heights], [float(p) for p in pressures])
+
+    hist = np.genfromtxt(force_csv, delimiter=",", names=True, ndmin=1)
+    averaged = trailing_force_average(hist["t"], hist["force"], hist["dt"], window)
+    peak = candidate("windowed peak", peak_time,
+                     float(np.interp(peak_time, hist["t"], averaged)))
+    out = [peak]
+    if tolerance <= 0:
+        return out
+    in_contact = set(int(k) for k in np.unique(data["step"]))  # row i of force.csv is step i + 1
+    plateau = [i for i in range(len(averaged))
+               if averaged[i] >= (1.0 - tolerance) * averaged.max() and i + 1 in in_contact]
+    shapes = [candidate("", hist["t"][i], averaged[i]) for i in plateau]
+    if not shapes:
+        return out
+    scale = max(max(c.heights) for c in shapes + [peak])
+    for name, pick in (("highest resultant", max), ("lowest resultant", min)):
+        best = pick(shapes, key=lambda c: c.resultant_height)
+        if all(abs(best.resultant_height - c.resultant_height) > 0.01 * scale for c in out):
+            out.append(LoadCandidate(name, best.window_end, best.windowed_force,
+                                     best.resultant_height, best.heights, best.pressures))
+    return out
 
 
 def wall_pressure_at_peak(folder, peak_force: float) -> tuple[list[float], list[float], float]:

@@ -112,7 +112,20 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
                               "(lengthen propagation.end_time if the flow was still moving)")
         heights, pressures, peak = coupling.wall_pressure_at_peak(
             prop.folder, prop.figures["peak_impact_force_windowed"])
-        return {"load": structure.ImpactLoad(heights, pressures, peak)}
+        load = structure.ImpactLoad(heights, pressures, peak, "windowed peak",
+                                    prop.figures.get("peak_windowed_time"),
+                                    coupling.resultant_height(heights, pressures))
+        tolerance = case.section("structure")["load"]["plateau"] if case is not None else 0.0
+        force_csv, wall_csv = prop.folder / "force.csv", prop.folder / "wall_pressure.csv"
+        if tolerance <= 0 or not (force_csv.is_file() and wall_csv.is_file()):
+            return {"load": load}
+        window = float(case.section("propagation")["force_window"])
+        found = coupling.plateau_load_candidates(force_csv, wall_csv, window,
+                                                 prop.figures["peak_windowed_time"], tolerance)
+        candidates = [load] + [structure.ImpactLoad(c.heights, c.pressures, peak, c.name,
+                                                    c.window_end, c.resultant_height)
+                               for c in found[1:]]
+        return {"load": load, "candidates": candidates} if len(candidates) > 1 else {"load": load}
     return {}
 
 

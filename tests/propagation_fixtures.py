@@ -34,6 +34,7 @@ def default_params() -> dict:
         "propSolidDepth": 0.05, "propSnapTol": 0.05, "propWallCornerFill": 0.0, "propPenalty": 1.0e6, "propCornerHoldAngle": 20.0,
         "propRemeshMode": 4, "propMinQual": 0.3, "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3, "propVolumeCorrection": True,
         "propCorrMaxTotal": 0.02, "propWallTimeLimit": 0.0, "propAreaPredictor": True, "propPinch": True,
+        "propCarryBubble": False,
         "propForceWindow": 0.05, "propFrontDirX": 1.0, "propFrontDirY": 0.0,
         "propVtkEvery": 0, "propProgressEvery": 50, "propLinesKernel": 1,
     }
@@ -185,5 +186,60 @@ def flume(angle_deg=45.0, travel=1.8, box_length=0.3, box_height=0.1, runout=0.3
              propSolidDepth=0.5 * wt, propForceWindow=0.05,
              propFrontDirX=tx, propFrontDirY=ty)
     set_lines(p, lines)
+    p.update(over)
+    return p
+
+
+def collapsing_column(width=0.5, h=0.05, mu=0.01, rho=1000.0, end_T=3.5, dt=0.01,
+                      floor_length=6.0, **over) -> dict:
+    """The classic collapse of a liquid column (Martin & Moyce 1952, n^2 = 2): a column
+    ``width`` wide and twice as high, released at rest against a frictionless vertical wall on a
+    frictionless floor. Runs to the dimensionless time T = t sqrt(2 g / width) = ``end_T``; the
+    front position along +x is Z = x / width."""
+    p = default_params()
+    p.update(propMassX=[0.0, width, width, 0.0], propMassY=[0.0, 0.0, 2 * width, 2 * width],
+             propMeshSize=h, propRhoS=rho, propMuS=mu, propRhoF=rho, propMuF=mu, propDt=dt,
+             propTEnd=end_T / math.sqrt(2 * 9.81 / width), propSolidDepth=0.2,
+             propForceWindow=0.05, propProgressEvery=100)
+    set_lines(p, [(0.0, 0.0, floor_length, 0.0, FRICTIONLESS, 0),       # floor
+                  (0.0, 4 * width, 0.0, 0.0, FRICTIONLESS, 1)])         # wall behind the column
+    p.update(over)
+    return p
+
+
+def column_front(folder: Path, width: float, at_T) -> list[float]:
+    """Front positions Z = x / width of a collapsing_column run at dimensionless times T."""
+    import numpy as np
+
+    force = read_csv(Path(folder) / "force.csv")
+    T = np.array(force["t"]) * math.sqrt(2 * 9.81 / width)
+    return [float(np.interp(s, T, np.array(force["front"]) / width)) for s in at_T]
+
+
+def energy_history(folder: Path) -> dict[str, "np.ndarray"]:
+    """energy.csv of a run as arrays (J/m; t in s)."""
+    import numpy as np
+
+    return {k: np.array(v) for k, v in read_csv(Path(folder) / "energy.csv").items()}
+
+
+def sliding_block(angle_deg=20.0, length=0.4, height=0.1, h=0.025, mu=50.0, rho=1000.0,
+                  slip=2000.0, t_end=0.6, dt=0.005, **over) -> dict:
+    """A block on a long incline with a Navier slip bed (coefficient ``slip`` [Pa s/m]), released
+    from rest: it accelerates towards the sliding speed rho g sin(a) height / slip, its energy
+    going into the slip of the bed and into viscous shear."""
+    a = math.radians(angle_deg)
+    tx, ty = math.cos(a), -math.sin(a)
+    nx, ny = -ty, tx
+    x0, y0 = 0.2 * tx, 0.2 * ty
+    mass = [(x0, y0), (x0 + length * tx, y0 + length * ty),
+            (x0 + length * tx + height * nx, y0 + length * ty + height * ny),
+            (x0 + height * nx, y0 + height * ny)]
+    p = default_params()
+    p.update(propMassX=[q[0] for q in mass], propMassY=[q[1] for q in mass], propMeshSize=h,
+             propRhoS=rho, propMuS=mu, propRhoF=rho, propMuF=mu, propDt=dt, propTEnd=t_end,
+             propSolidDepth=0.05, propFrontDirX=tx, propFrontDirY=ty)
+    set_lines(p, [(0.5 * nx, 0.5 * ny, 0.0, 0.0, FRICTIONLESS, 0),               # back stop
+                  (0.0, 0.0, 5.0 * tx, 5.0 * ty, FRICTIONLESS, 0, slip)])          # slip bed
     p.update(over)
     return p

@@ -129,3 +129,62 @@ def test_trailing_force_average_is_the_time_weighted_mean_of_the_last_window():
     assert avg == pytest.approx([10.0, 15.0, 30.0, 0.0])
     assert trailing_force_average(t, force, dt, 10.0)[-1] == pytest.approx(
         (1 + 2 + 6 + 0) / 0.6)
+
+
+def _plateau_flow(folder):
+    """A flow folder with a two-instant plateau: steps of 0.1 s, a 0.1 s force window; step 3
+    has the larger force (100 N/m) with its pressure low on a 2 m wall (triangle from the base),
+    step 5 nearly as much (95 N/m) high on the wall (triangle from the top), step 4 between them
+    is off the plateau (50 N/m)."""
+    folder.mkdir()
+    forces = [10.0, 40.0, 100.0, 50.0, 95.0, 20.0]
+    (folder / "force.csv").write_text("t,force,viscous,contact_length,area,front,dt,dt_limit,max_speed\n" + "".join(
+        f"{0.1 * (k + 1):.1f},{f},0,2,1,0,0.1,0.1,0\n" for k, f in enumerate(forces)))
+    rows = []
+    for k, f in enumerate(forces):
+        step, t = k + 1, 0.1 * (k + 1)
+        low = step != 5          # every step but 5 loads the base
+        ends = (f, 0.0) if low else (0.0, f)
+        rows += [(step, f"{t:.1f}", 0.1, 0.0, ends[0]), (step, f"{t:.1f}", 0.1, 2.0, ends[1])]
+    _wall_csv(folder / "wall_pressure.csv", rows)
+    return folder
+
+
+def test_plateau_candidates_are_the_peak_and_the_extreme_resultants(tmp_path):
+    """On a plateau within 10 % of the windowed peak: the peak's own distribution (resultant at
+    a third of the wall), then the highest one (two thirds); no lowest besides the peak's."""
+    flow = _plateau_flow(tmp_path / "flow")
+    found = coupling.plateau_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
+                                             window=0.1, peak_time=0.3, tolerance=0.1, n_heights=5)
+    assert [c.name for c in found] == ["windowed peak", "highest resultant"]
+    assert found[0].window_end == pytest.approx(0.3) and found[1].window_end == pytest.approx(0.5)
+    assert found[0].resultant_height == pytest.approx(2 / 3)
+    assert found[1].resultant_height == pytest.approx(4 / 3)
+    assert coupling.impact_table(found[1].heights, found[1].pressures) == pytest.approx(95.0)
+    # a tolerance of 0 or one the other instant misses: the windowed peak alone
+    for tolerance in (0.0, 0.04):
+        assert len(coupling.plateau_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
+                                                    0.1, 0.3, tolerance, n_heights=5)) == 1
+
+
+def test_the_structure_carries_the_worse_instant_of_a_plateau(tmp_path):
+    """The fictive building (coarse mesh) under the two distributions of a synthetic plateau,
+    each scaled to the same demand: the one high on the wall gives the smaller capacity and
+    governs the verdict, whichever instant had the larger force."""
+    from orchestrator.case import load_case
+    from orchestrator.stages import structure
+
+    from conftest import CASES
+
+    case = load_case(CASES / "fictive-building" / "case.toml", ["structure.mesh_size=0.3"])
+    demand = 150e3
+    low = structure.ImpactLoad([0.0, 3.0], [2 * demand / 3, 0.0], demand, "windowed peak", 1.0, 1.0)
+    high = structure.ImpactLoad([0.0, 3.0], [0.0, 2 * demand / 3], demand, "highest resultant",
+                                1.2, 2.0)
+    fig = structure.run(case, tmp_path / "st", candidates=[low, high]).figures
+    cases = {c["name"]: c for c in fig["load_cases"]}
+    assert set(cases) == {"windowed peak", "highest resultant"}
+    assert cases["highest resultant"]["capacity_demand_ratio"] < cases["windowed peak"]["capacity_demand_ratio"]
+    assert fig["governing_load"] == "highest resultant"
+    assert fig["capacity_demand_ratio"] == pytest.approx(cases["highest resultant"]["capacity_demand_ratio"])
+    assert (tmp_path / "st" / "load-cases" / "1" / "result.json").is_file()

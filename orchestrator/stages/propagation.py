@@ -79,6 +79,7 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3,
         "propVolumeCorrection": bool(prop["volume_correction"]),
         "propAreaPredictor": bool(prop["area_predictor"]),
+        "propCarryBubble": bool(prop["carry_bubble"]),
         # Closing a fold minimally needs the predictor: without it the re-triangulation's fill of
         # the notch is what offsets the move's drift (the 65 deg flume's correction: +2.0 %).
         "propPinch": bool(prop["area_predictor"]),

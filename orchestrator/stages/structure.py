@@ -10,6 +10,7 @@ drift_ratio [-], capacity_demand_ratio [-], damage_class (0 little or none, 1 me
 """
 from __future__ import annotations
 
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,11 +32,16 @@ CAP_FACTOR_DEFAULT = 30.0  # displacement cap = 30 x first-yield displacement wh
 @dataclass
 class ImpactLoad:
     """Pressure along the impacted wall: heights above its base [m], pressures [Pa], and the
-    peak impact force per metre of building width [N/m] (0: not given)."""
+    peak impact force per metre of building width [N/m] (0: not given). From a coupled run also
+    which distribution of the impact it is (``name``), the end of its force window [s] and the
+    height of its resultant above the wall's base [m]."""
 
     heights: list[float]
     pressures: list[float]
     peak_force: float
+    name: str = "given"
+    window_end: float | None = None
+    resultant_height: float | None = None
 
 
 def load_from_case(case: Case) -> ImpactLoad:
@@ -176,20 +182,70 @@ def structure_params(case: Case, bg: BuildingGeometry, load: ImpactLoad) -> dict
     }
 
 
-def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None) -> StageResult:
+def _run_one(case: Case, folder: Path, bg: BuildingGeometry, load: ImpactLoad, progress):
+    """One structure.edp run in ``folder``: (result.json, mesh info, run info, meshing time [s])."""
     folder.mkdir(parents=True, exist_ok=True)
-    load = load or load_from_case(case)
     t0 = time.monotonic()
-    bg = building_geometry(case)
     info = mesh_building(case, folder, bg)
     t_mesh = time.monotonic() - t0
     freefem.write_params(folder / "params.idp", structure_params(case, bg, load),
                          header=f"stage structure of case {case.name}")
     run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
                                   override_dirs=[case.folder], progress=progress)
-    raw = read_result_json(folder)
-    figures = dict(raw)
+    return read_result_json(folder), info, run_info, t_mesh
+
+
+def _verdict_values(raw: dict, width: float) -> dict:
+    demand = raw.get("peak_force") or 0.0
+    capacity = raw.get("capacity")
+    return {"capacity_demand_ratio": (capacity / demand)
+            if demand and capacity and raw.get("first_yield_force") is not None else None,
+            "capacity_per_width": (capacity / width) if capacity is not None else None,
+            "damage_class": raw.get("damage_class")}
+
+
+def _severity(values: dict) -> tuple:
+    """Sort key: the more severe verdict first (higher class, then lower capacity/demand)."""
+    ratio = values["capacity_demand_ratio"]
+    return (-(values["damage_class"] if values["damage_class"] is not None else -1),
+            ratio if ratio is not None else float("inf"))
+
+
+def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
+        candidates: list[ImpactLoad] | None = None) -> StageResult:
+    """The building under ``load`` (default: the case's own), or under each of ``candidates``
+    (the distinct pressure distributions of the impact's plateau, coupling.
+    plateau_load_candidates), each in ``load-cases/<k>/``: the most severe verdict governs and
+    its run is copied into ``folder``."""
+    folder.mkdir(parents=True, exist_ok=True)
+    loads = list(candidates) if candidates else [load or load_from_case(case)]
+    t0 = time.monotonic()
+    bg = building_geometry(case)
     width = bg.wall_thickness or 1.0
+    t_geometry = time.monotonic() - t0
+    load_cases = []
+    if len(loads) == 1:
+        raw, info, run_info, t_mesh = _run_one(case, folder, bg, loads[0], progress)
+        elapsed = run_info.elapsed
+        governing = 0
+    else:
+        shutil.rmtree(folder / "load-cases", ignore_errors=True)
+        runs = []
+        for k, candidate in enumerate(loads):
+            sub = folder / "load-cases" / str(k)
+            runs.append(_run_one(case, sub, bg, candidate, progress) + (sub,))
+            values = _verdict_values(runs[-1][0], width)
+            load_cases.append({"name": candidate.name, "window_end": candidate.window_end,
+                               "resultant_height": candidate.resultant_height,
+                               "folder": f"load-cases/{k}", **values})
+        governing = min(range(len(loads)), key=lambda k: _severity(load_cases[k]))
+        raw, info, run_info, _, sub = runs[governing]
+        shutil.copytree(sub, folder, dirs_exist_ok=True)
+        raw = read_result_json(folder)
+        elapsed = sum(r[2].elapsed for r in runs)
+        t_mesh = sum(r[3] for r in runs)
+    t_mesh += t_geometry
+    figures = dict(raw)
     demand = raw.get("peak_force") or 0.0
     capacity = raw.get("capacity")
     figures.update(
@@ -197,8 +253,7 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None)
         building_height=bg.height,
         peak_force_per_width=demand / width,
         capacity_per_width=(capacity / width) if capacity is not None else None,
-        capacity_demand_ratio=(capacity / demand)
-        if demand and capacity and raw.get("first_yield_force") is not None else None,
+        capacity_demand_ratio=_verdict_values(raw, width)["capacity_demand_ratio"],
         drift_ratio=(raw["peak_displacement"] / bg.height)
         if raw.get("peak_displacement") is not None and demand else None,
         collapse_criterion=(f"capacity = force on the plateau where the tangent stiffness of the "
@@ -210,6 +265,9 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None)
                            f"{case.section('structure')['yield_secant_drop']:g} of the initial"),
         mesh_triangles=info.n_triangles,
         member_diagrams=member_diagrams(case, raw),
+        governing_load=loads[governing].name,
+        governing_load_resultant_height=loads[governing].resultant_height,
+        load_cases=load_cases,
     )
     warnings = []
     if not raw.get("all_steps_converged", True):
@@ -218,7 +276,7 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None)
         warnings.append("the demand exceeds the largest force traced but no plateau was reached: "
                         "raise structure.displacement_cap")
     return StageResult(NAME, folder, figures,
-                       timings={"mesh": t_mesh, "freefem": run_info.elapsed},
+                       timings={"mesh": t_mesh, "freefem": elapsed},
                        files={"curve": "curve.csv", "fields": "structure_final.vtu",
                               "fields_at_peak": "structure_peak.vtu", "mesh": "mesh.msh",
                               "log": "freefem.log", "script": str(run_info.script_source)},
