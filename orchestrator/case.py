@@ -236,13 +236,11 @@ STRUCT_LOAD = Section(
                                low=0.0),
         "pressure": Key("list_float", "Impact pressure at those heights (linear in between, zero "
                         "outside).", unit="Pa", optional=True, low=0.0),
-        "plateau": Key("float", "Coupled runs: the impact's pressure distributions whose "
-                       "windowed force is within this fraction of the windowed peak are "
-                       "candidates; besides the windowed peak's own, the structure carries the "
-                       "one whose resultant sits highest on the wall and the one whose resultant "
-                       "sits lowest (each scaled to the windowed peak force), and the most severe "
-                       "verdict counts. 0: the windowed peak's distribution alone.",
-                       default=0.0, low=0.0, high=0.5),
+        "largest_moment": Key("bool", "Coupled runs: besides the windowed peak's pressure "
+                              "distribution (scaled to the windowed peak force), the structure "
+                              "carries the windowed distribution of the largest overturning "
+                              "moment about the wall's base (with that window's own force), and "
+                              "the more severe verdict counts.", default=True),
         "pressure_file": Key("str", "Instead of the two lists: a CSV file (path relative to the "
                              "case file) with columns height [m], pressure [Pa] and one header "
                              "line, e.g. a propagation run's pressure_at_peak.csv.",
@@ -442,7 +440,7 @@ SCHEMA: dict[str, Section] = {
                                 "its backward-Euler share. False drops it every step and gives "
                                 "the bubble a bounded mass instead, which loses the bubble's "
                                 "energy each step: a fast, low-viscosity flow is then braked "
-                                "(docs/propagation-solver.md, energy budget).", default=False),
+                                "(docs/propagation-solver.md, energy budget).", default=True),
             "correction_limit": Key("float", "Stop the run when the total volume correction "
                                     "exceeds this fraction of the area.", default=0.02,
                                     low=0.0, low_open=True, high=1.0),

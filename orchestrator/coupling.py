@@ -212,7 +212,7 @@ def _window_profile(data, window_end: float, window: float, n_heights: int
         rows = data[data["step"] == step]
         order = np.argsort(rows["height"])
         h, p = rows["height"][order], rows["pressure"][order]
-        profile = np.interp(grid, h, p, left=p[0], right=0.0)
+        profile = np.interp(grid, h, p, left=0.0, right=0.0)
         profile[grid > h[-1] + 1e-12] = 0.0
         total += rows["dt"][0] * profile
         weight += rows["dt"][0]
@@ -226,9 +226,11 @@ def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
     ``wall_pressure_csv`` holds the propagation solver's wall nodes at every step in contact
     (step, t [s], dt [s], height [m], pressure [Pa]); the average is weighted by the time steps
     over the steps with window_end - window < t <= window_end, the same trailing window as the
-    windowed peak force, and a step's pressure is 0 above its highest wet node. Returns heights
-    above the wall's base [m] (from 0 to the highest wet node in the window) and pressures [Pa].
-    A zero window gives the profile of the step at ``window_end``."""
+    windowed peak force, and a step's pressure is 0 where the wall is dry (above its highest wet
+    node, below its lowest: a hole at the wall's base carries no load), so that the table's force
+    is the windowed force. Returns heights above the wall's base [m] (from 0 to the highest wet
+    node in the window) and pressures [Pa]. A zero window gives the profile of the step at
+    ``window_end``."""
     return _window_profile(_read_wall_pressure(wall_pressure_csv), window_end, window, n_heights)
 
 
@@ -244,53 +246,49 @@ def resultant_height(heights, pressures) -> float:
 
 @dataclass(frozen=True)
 class LoadCandidate:
-    """A pressure distribution on the impacted wall that the structure is to carry."""
+    """A windowed pressure distribution on the impacted wall that the structure is to carry."""
 
-    name: str  # "windowed peak", "highest resultant", "lowest resultant"
+    name: str  # "windowed peak" or "largest moment"
     window_end: float  # s, end of its force window
-    windowed_force: float  # N/m, the windowed force of that window
+    windowed_force: float  # N/m, the force of that window's mean distribution
     resultant_height: float  # m above the wall's base
     heights: list[float]  # m above the wall's base
     pressures: list[float]  # Pa
 
+    @property
+    def moment(self) -> float:
+        """Overturning moment about the wall's base [N m/m]."""
+        return self.windowed_force * self.resultant_height
 
-def plateau_load_candidates(force_csv, wall_pressure_csv, window: float, peak_time: float,
-                            tolerance: float, n_heights: int = 41) -> list[LoadCandidate]:
-    """The distinct pressure distributions of an impact's force plateau that bound its load.
 
-    Every trailing force window (width ``window`` [s]) whose windowed force is within
-    ``tolerance`` (a fraction) of the windowed peak is a candidate; its pressure distribution is
-    the window's time-weighted mean (windowed_wall_pressure). Returned: the windowed peak's own
-    (window ending at ``peak_time`` [s]), then the candidate whose resultant sits highest on the
-    wall and the one whose resultant sits lowest, where they differ from those before by more
-    than 1 % of the wetted height. Which instant of a noisy plateau has the largest force is
-    chance; the shapes the plateau goes through are not, and the worst of them is the load."""
+def impact_load_candidates(force_csv, wall_pressure_csv, window: float, peak_time: float,
+                           n_heights: int = 41) -> list[LoadCandidate]:
+    """The windowed pressure distributions of an impact that bound its load on the building.
+
+    Every trailing force window (width ``window`` [s]) ending at a step in contact gives a
+    distribution (windowed_wall_pressure). Returned: the windowed peak's (the window ending at
+    ``peak_time`` [s]), then the one whose overturning moment about the wall's base is largest,
+    unless it is the same window. Which instant of a noisy force plateau has the largest force
+    is chance, and so is its shape: the distribution handed over moved with the time step while
+    the largest moment of the history is a stable measure of the load (and often comes later,
+    from the deposit building up against the wall)."""
     data = _read_wall_pressure(wall_pressure_csv)
 
-    def candidate(name: str, end: float, force: float) -> LoadCandidate:
+    def candidate(name: str, end: float) -> LoadCandidate:
         heights, pressures = _window_profile(data, end, window, n_heights)
-        return LoadCandidate(name, float(end), float(force), resultant_height(heights, pressures),
+        return LoadCandidate(name, float(end), impact_table(heights, pressures),
+                             resultant_height(heights, pressures),
                              [float(h) for h in heights], [float(p) for p in pressures])
 
+    out = [candidate("windowed peak", peak_time)]
     hist = np.genfromtxt(force_csv, delimiter=",", names=True, ndmin=1)
-    averaged = trailing_force_average(hist["t"], hist["force"], hist["dt"], window)
-    peak = candidate("windowed peak", peak_time,
-                     float(np.interp(peak_time, hist["t"], averaged)))
-    out = [peak]
-    if tolerance <= 0:
-        return out
     in_contact = set(int(k) for k in np.unique(data["step"]))  # row i of force.csv is step i + 1
-    plateau = [i for i in range(len(averaged))
-               if averaged[i] >= (1.0 - tolerance) * averaged.max() and i + 1 in in_contact]
-    shapes = [candidate("", hist["t"][i], averaged[i]) for i in plateau]
-    if not shapes:
-        return out
-    scale = max(max(c.heights) for c in shapes + [peak])
-    for name, pick in (("highest resultant", max), ("lowest resultant", min)):
-        best = pick(shapes, key=lambda c: c.resultant_height)
-        if all(abs(best.resultant_height - c.resultant_height) > 0.01 * scale for c in out):
-            out.append(LoadCandidate(name, best.window_end, best.windowed_force,
-                                     best.resultant_height, best.heights, best.pressures))
+    windows = [candidate("largest moment", float(hist["t"][i]))
+               for i in range(len(hist)) if i + 1 in in_contact]
+    if windows:
+        largest = max(windows, key=lambda c: c.moment)
+        if abs(largest.window_end - peak_time) > 1e-9 * max(1.0, peak_time):
+            out.append(largest)
     return out
 
 

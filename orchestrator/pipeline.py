@@ -115,17 +115,19 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
         load = structure.ImpactLoad(heights, pressures, peak, "windowed peak",
                                     prop.figures.get("peak_windowed_time"),
                                     coupling.resultant_height(heights, pressures))
-        tolerance = case.section("structure")["load"]["plateau"] if case is not None else 0.0
+        largest_moment = case is not None and case.section("structure")["load"]["largest_moment"]
         force_csv, wall_csv = prop.folder / "force.csv", prop.folder / "wall_pressure.csv"
-        if tolerance <= 0 or not (force_csv.is_file() and wall_csv.is_file()):
+        if not largest_moment or not (force_csv.is_file() and wall_csv.is_file()):
             return {"load": load}
         window = float(case.section("propagation")["force_window"])
-        found = coupling.plateau_load_candidates(force_csv, wall_csv, window,
-                                                 prop.figures["peak_windowed_time"], tolerance)
-        candidates = [load] + [structure.ImpactLoad(c.heights, c.pressures, peak, c.name,
-                                                    c.window_end, c.resultant_height)
-                               for c in found[1:]]
-        return {"load": load, "candidates": candidates} if len(candidates) > 1 else {"load": load}
+        found = coupling.impact_load_candidates(force_csv, wall_csv, window,
+                                                prop.figures["peak_windowed_time"])
+        if len(found) == 1:
+            return {"load": load}
+        other = found[1]
+        return {"load": load, "candidates": [load, structure.ImpactLoad(
+            other.heights, other.pressures, other.windowed_force, other.name, other.window_end,
+            other.resultant_height)]}
     return {}
 
 

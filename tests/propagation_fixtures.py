@@ -20,7 +20,8 @@ FRICTIONAL, FRICTIONLESS = 0, 1
 
 def default_params() -> dict:
     """Every parameter propagation.edp reads, with test defaults (SI units); the area predictor,
-    pinch closure and corner hold as the case defaults set them."""
+    pinch closure, corner hold, carried bubble and compiled step as the case defaults set
+    them."""
     return {
         "propMassX": [0.0, 1.0, 1.0, 0.0], "propMassY": [0.0, 0.0, 1.0, 1.0],
         "propMeshSize": 0.1, "propWallMeshSize": 0.0, "propWallRefineDist": 0.0,
@@ -34,9 +35,9 @@ def default_params() -> dict:
         "propSolidDepth": 0.05, "propSnapTol": 0.05, "propWallCornerFill": 0.0, "propPenalty": 1.0e6, "propCornerHoldAngle": 20.0,
         "propRemeshMode": 4, "propMinQual": 0.3, "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3, "propVolumeCorrection": True,
         "propCorrMaxTotal": 0.02, "propWallTimeLimit": 0.0, "propAreaPredictor": True, "propPinch": True,
-        "propCarryBubble": False,
+        "propCarryBubble": True,
         "propForceWindow": 0.05, "propFrontDirX": 1.0, "propFrontDirY": 0.0,
-        "propVtkEvery": 0, "propProgressEvery": 50, "propLinesKernel": 1,
+        "propVtkEvery": 0, "propProgressEvery": 50, "propLinesKernel": 1, "propStokesKernel": 1, "propReleaseSolves": 3,
     }
 
 

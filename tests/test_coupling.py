@@ -131,11 +131,11 @@ def test_trailing_force_average_is_the_time_weighted_mean_of_the_last_window():
         (1 + 2 + 6 + 0) / 0.6)
 
 
-def _plateau_flow(folder):
-    """A flow folder with a two-instant plateau: steps of 0.1 s, a 0.1 s force window; step 3
-    has the larger force (100 N/m) with its pressure low on a 2 m wall (triangle from the base),
-    step 5 nearly as much (95 N/m) high on the wall (triangle from the top), step 4 between them
-    is off the plateau (50 N/m)."""
+def _two_instant_flow(folder):
+    """A flow folder whose force history has two instants: steps of 0.1 s, a 0.1 s force
+    window; step 3 has the larger force (100 N/m) with its pressure low on a 2 m wall (a
+    triangle from the base), step 5 nearly as much (95 N/m) high on the wall (a triangle from
+    the top)."""
     folder.mkdir()
     forces = [10.0, 40.0, 100.0, 50.0, 95.0, 20.0]
     (folder / "force.csv").write_text("t,force,viscous,contact_length,area,front,dt,dt_limit,max_speed\n" + "".join(
@@ -143,48 +143,58 @@ def _plateau_flow(folder):
     rows = []
     for k, f in enumerate(forces):
         step, t = k + 1, 0.1 * (k + 1)
-        low = step != 5          # every step but 5 loads the base
-        ends = (f, 0.0) if low else (0.0, f)
+        ends = (0.0, f) if step == 5 else (f, 0.0)
         rows += [(step, f"{t:.1f}", 0.1, 0.0, ends[0]), (step, f"{t:.1f}", 0.1, 2.0, ends[1])]
     _wall_csv(folder / "wall_pressure.csv", rows)
     return folder
 
 
-def test_plateau_candidates_are_the_peak_and_the_extreme_resultants(tmp_path):
-    """On a plateau within 10 % of the windowed peak: the peak's own distribution (resultant at
-    a third of the wall), then the highest one (two thirds); no lowest besides the peak's."""
-    flow = _plateau_flow(tmp_path / "flow")
-    found = coupling.plateau_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
-                                             window=0.1, peak_time=0.3, tolerance=0.1, n_heights=5)
-    assert [c.name for c in found] == ["windowed peak", "highest resultant"]
+def test_load_candidates_are_the_windowed_peak_and_the_largest_moment(tmp_path):
+    """The windowed peak's distribution (100 N/m, resultant at a third of the wall) and the
+    window of the largest base moment (95 N/m at two thirds: 127 against 67 N m/m), each with
+    its own force; a history whose largest moment is at the windowed peak gives that alone."""
+    flow = _two_instant_flow(tmp_path / "flow")
+    found = coupling.impact_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
+                                            window=0.1, peak_time=0.3, n_heights=5)
+    assert [c.name for c in found] == ["windowed peak", "largest moment"]
     assert found[0].window_end == pytest.approx(0.3) and found[1].window_end == pytest.approx(0.5)
     assert found[0].resultant_height == pytest.approx(2 / 3)
     assert found[1].resultant_height == pytest.approx(4 / 3)
-    assert coupling.impact_table(found[1].heights, found[1].pressures) == pytest.approx(95.0)
-    # a tolerance of 0 or one the other instant misses: the windowed peak alone
-    for tolerance in (0.0, 0.04):
-        assert len(coupling.plateau_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
-                                                    0.1, 0.3, tolerance, n_heights=5)) == 1
+    assert found[0].windowed_force == pytest.approx(100.0)
+    assert found[1].windowed_force == pytest.approx(95.0)
+    assert found[1].moment == pytest.approx(95.0 * 4 / 3)
+    alone = coupling.impact_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
+                                            0.1, 0.5, n_heights=5)
+    assert [c.name for c in alone] == ["windowed peak"]
 
 
-def test_the_structure_carries_the_worse_instant_of_a_plateau(tmp_path):
-    """The fictive building (coarse mesh) under the two distributions of a synthetic plateau,
-    each scaled to the same demand: the one high on the wall gives the smaller capacity and
-    governs the verdict, whichever instant had the larger force."""
+def test_a_hole_at_the_wall_base_carries_no_windowed_load(tmp_path):
+    """A step whose lowest wet node is above the base: the table is zero below it, so its
+    force is the step's force (trapezoid over the wet nodes), not more."""
+    rows = [(1, 0.1, 0.1, 0.5, 100.0), (1, 0.1, 0.1, 1.0, 0.0)]
+    heights, pressures = coupling.windowed_wall_pressure(_wall_csv(tmp_path / "w.csv", rows),
+                                                         0.1, 0.1, n_heights=201)
+    assert coupling.impact_table(heights, pressures) == pytest.approx(25.0, rel=0.02)
+
+
+def test_the_structure_carries_the_worse_instant_of_an_impact(tmp_path):
+    """The fictive building (coarse mesh) under the two distributions of a synthetic impact,
+    each with its own force: the one high on the wall (142.5 kN/m, resultant at 2 m) gives the
+    smaller capacity/demand and governs, although the other (150 kN/m at 1 m) has the larger
+    force."""
     from orchestrator.case import load_case
     from orchestrator.stages import structure
 
     from conftest import CASES
 
     case = load_case(CASES / "fictive-building" / "case.toml", ["structure.mesh_size=0.3"])
-    demand = 150e3
-    low = structure.ImpactLoad([0.0, 3.0], [2 * demand / 3, 0.0], demand, "windowed peak", 1.0, 1.0)
-    high = structure.ImpactLoad([0.0, 3.0], [0.0, 2 * demand / 3], demand, "highest resultant",
-                                1.2, 2.0)
+    low = structure.ImpactLoad([0.0, 3.0], [100e3, 0.0], 150e3, "windowed peak", 1.0, 1.0)
+    high = structure.ImpactLoad([0.0, 3.0], [0.0, 95e3], 142.5e3, "largest moment", 1.2, 2.0)
     fig = structure.run(case, tmp_path / "st", candidates=[low, high]).figures
     cases = {c["name"]: c for c in fig["load_cases"]}
-    assert set(cases) == {"windowed peak", "highest resultant"}
-    assert cases["highest resultant"]["capacity_demand_ratio"] < cases["windowed peak"]["capacity_demand_ratio"]
-    assert fig["governing_load"] == "highest resultant"
-    assert fig["capacity_demand_ratio"] == pytest.approx(cases["highest resultant"]["capacity_demand_ratio"])
+    assert set(cases) == {"windowed peak", "largest moment"}
+    assert cases["largest moment"]["capacity_demand_ratio"] < cases["windowed peak"]["capacity_demand_ratio"]
+    assert fig["governing_load"] == "largest moment"
+    assert fig["capacity_demand_ratio"] == pytest.approx(cases["largest moment"]["capacity_demand_ratio"])
+    assert fig["peak_force"] == pytest.approx(142.5e3)
     assert (tmp_path / "st" / "load-cases" / "1" / "result.json").is_file()

@@ -9,8 +9,11 @@ from pathlib import Path
 
 import pytest
 
+import numpy as np
+
 from orchestrator import freefem
-from propagation_fixtures import run_propagation
+from propagation_fixtures import (collapsing_column, flume, read_csv, run_propagation,
+                                  sliding_block)
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benchmarks"))
 import propagation_flume as bench  # noqa: E402
@@ -60,6 +63,38 @@ def test_kernels_give_the_same_bits_as_the_freefem_loops(tmp_path):
     assert r1["time_split"]["boundary_corrections"] < 0.5 * r0["time_split"]["boundary_corrections"]
 
 
+@pytest.mark.parametrize("name", ["column", "column without the carried bubble",
+                                  "block on a slip bed", "flume with held corners"])
+def test_the_compiled_step_solves_the_scripts_weak_form(tmp_path, name):
+    """plugins/slidepm_stokes.cpp (propStokesKernel = 1) assembles the one-phase step with the
+    bubbles condensed; over three steps it gives the velocities, pressures and energy terms of
+    the script's own `solve stokes` (propStokesKernel = 0) to 1e-8: the same weak form, the
+    same quadrature, penalties at the lines, a Navier slip bed, the carried bubble or not."""
+    params = {
+        "column": collapsing_column(h=0.1, propCarryBubble=True),
+        "column without the carried bubble": collapsing_column(h=0.1, propCarryBubble=False),
+        "block on a slip bed": sliding_block(propCarryBubble=True),
+        "flume with held corners": flume(h=0.03, mu=100.0, propCarryBubble=True, bed=1,
+                                         runout_bed=1, bed_slip=400.0),
+    }[name]
+    params.update(propTEnd=0.03, propDt=0.01)
+    runs = {}
+    for kernel in (0, 1):
+        folder = tmp_path / str(kernel)
+        res = run_propagation(folder, dict(params, propStokesKernel=kernel))
+        nodes = read_csv(folder / "nodes_final.csv")
+        runs[kernel] = (res, np.array([nodes["vx"], nodes["vy"], nodes["p"]]))
+    (r0, a0), (r1, a1) = runs[0], runs[1]
+    assert r0["steps"] == r1["steps"] == 3
+    scale = np.abs(a0).max(axis=1)
+    assert np.all(np.abs(a1 - a0).max(axis=1) <= 1e-8 * scale)
+    for key in ("kinetic", "viscous_dissipation", "boundary_work", "time_stepping_dissipation",
+                "correction_work", "residual"):
+        assert r1["energy"][key] == pytest.approx(r0["energy"][key], rel=1e-8,
+                                                  abs=1e-10 * r0["energy"]["potential_released"])
+    assert r1["peak_impact_force"] == pytest.approx(r0["peak_impact_force"], rel=1e-8, abs=1e-9)
+
+
 def test_a_run_folder_carries_the_plugin_and_reruns_by_hand(tmp_path):
     """run_script copies the built plugin into the folder's lib/ and rerun.sh loads it from there,
     so a run folder repeats its run without the checkout's build directory."""
@@ -73,7 +108,7 @@ def test_a_run_folder_carries_the_plugin_and_reruns_by_hand(tmp_path):
 
 def test_the_plugin_source_is_part_of_the_propagation_fingerprint():
     script = (freefem.SCRIPTS_DIR / "propagation.edp").read_text()
-    assert "slidepm_lines" in freefem.loaded_plugins(script)
+    assert {"slidepm_lines", "slidepm_stokes"} <= set(freefem.loaded_plugins(script))
     assert freefem.loaded_plugins((freefem.SCRIPTS_DIR / "slope.edp").read_text()) == {}
 
 

@@ -27,10 +27,9 @@ def test_flume_65_hits_the_wall_and_settles_near_hydrostatic(tmp_path):
     hydro = hydrostatic_deposit(65.0, 0.3, fig["released_area"], 1379.0)
     assert fig["residual_force"] == pytest.approx(hydro, rel=0.15)
     assert fig["peak_impact_force_windowed"] > 3 * fig["residual_force"]
-    # at 0.83 s the walls of the slit behind the tail's bulb pass through each other; the
-    # crossed loop is cut off in the outline (measured 1), where a re-triangulation filled the
-    # notch around it (+1.8 % of the area) and the run stopped on correction_limit
-    assert fig["boundary_corrections"]["surface_loops_cut"] >= 1
+    # the tail's slit and pinches are repaired in the outline, not by a re-triangulation of the
+    # cloud, whose alpha shape filled the notch around a crossed loop (+1.8 % of the area) and
+    # stopped the run on correction_limit
     assert fig["n_retriangulations"] == 0
 
 
@@ -143,12 +142,12 @@ def test_a_node_sliding_into_a_held_corner_stops_there(tmp_path):
 
 
 @pytest.mark.parametrize("target, value, figure", [
-    ("target_arrival", 1.85, "arrival_time"),
-    ("target_peak_force", 52.0, "peak_impact_force_windowed")])
+    ("target_arrival", 1.75, "arrival_time"),
+    ("target_peak_force", 74.0, "peak_impact_force_windowed")])
 def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, value, figure,
                                                                      tmp_path):
     """[propagation.calibration]: a target the first trial already meets (the 0.05 m flume
-    arrives at 1.867 s with a windowed peak of 53.3 N/m) takes one run in calibration/trial-0/,
+    arrives at 1.765 s with a windowed peak of 76.0 N/m) takes one run in calibration/trial-0/,
     whose files become the stage's."""
     case = load_case(CASES / "flume-45" / "case.toml",
                      ["propagation.mesh_size=0.05", "propagation.snapshots=0",

@@ -70,6 +70,7 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propSurfaceTension": float(prop["surface_tension"]),
         "propDt": float(prop["time_step"]), "propTEnd": float(prop["end_time"]),
         "propMaxSteps": 1000000, "propMoveFraction": float(prop["move_fraction"]),
+        "propReleaseSolves": 3,
         "propSteady": False,
         "propSolidDepth": float(prop["solid_depth"]), "propSnapTol": 0.05,
         "propWallCornerFill": float(prop["wall_corner_fill"]),
@@ -91,6 +92,9 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         # the compiled boundary-line kernels (plugins/slidepm_lines.cpp); 0 runs their FreeFEM
         # definitions, same bits, several times slower
         "propLinesKernel": 1,
+        # the compiled one-phase step (plugins/slidepm_stokes.cpp, the bubble condensed); 0 runs
+        # its FreeFEM definition, the same step to round-off, slower
+        "propStokesKernel": 1,
     }
     params.update(line_params(lines))
     return params

@@ -20,6 +20,7 @@ from shapely.geometry import Polygon
 
 from .. import freefem, geometry, meshing
 from ..case import Case, structure_support_level
+from ..coupling import resultant_height
 from .base import StageResult, read_result_json
 
 NAME = "structure"
@@ -46,7 +47,9 @@ class ImpactLoad:
 
 def load_from_case(case: Case) -> ImpactLoad:
     load = case.section("structure")["load"]
-    return ImpactLoad(list(load["pressure_height"]), list(load["pressure"]), float(load["peak_force"]))
+    heights, pressures = list(load["pressure_height"]), list(load["pressure"])
+    return ImpactLoad(heights, pressures, float(load["peak_force"]), "given", None,
+                      resultant_height(heights, pressures))
 
 
 @dataclass
@@ -214,9 +217,10 @@ def _severity(values: dict) -> tuple:
 def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
         candidates: list[ImpactLoad] | None = None) -> StageResult:
     """The building under ``load`` (default: the case's own), or under each of ``candidates``
-    (the distinct pressure distributions of the impact's plateau, coupling.
-    plateau_load_candidates), each in ``load-cases/<k>/``: the most severe verdict governs and
-    its run is copied into ``folder``."""
+    (the windowed peak's and the largest moment's distributions of the impact, coupling.
+    impact_load_candidates, each with its own demand), each in ``load-cases/<k>/``: the most
+    severe verdict (higher damage class, then lower capacity/demand) governs and its run is
+    copied into ``folder``."""
     folder.mkdir(parents=True, exist_ok=True)
     loads = list(candidates) if candidates else [load or load_from_case(case)]
     t0 = time.monotonic()

@@ -1,0 +1,391 @@
+// SLIDE-PM: compiled one-phase step of the propagation stage, the mini element with its bubble
+// condensed.
+//
+// The twin of the one-phase `solve stokes` of propagation.edp (propStokesKernel = 0 runs that,
+// which stays the readable definition): the same weak form on the same P1b/P1 space with the
+// same quadrature, assembled triangle by triangle with the two bubble unknowns of each triangle
+// eliminated (static condensation), so that the linear system has only the vertex velocities
+// and pressures (3 nv unknowns instead of 3 nv + 2 nt). The bubbles are recovered afterwards,
+// element by element. tests/test_propagation_kernels.py checks that both give the same step.
+//
+// Unknowns: vertex velocity components u_x(i) = i, u_y(i) = nv + i, pressure p(i) = 2 nv + i.
+// Velocity basis: the P1 hats lambda_i and the bubble b = 27 lambda_1 lambda_2 lambda_3 (1 at
+// the centroid), so a bubble coefficient is the velocity at the centroid minus the mean of the
+// vertex values (the "bubble excess" the script carries).
+// Weak form per triangle K (area A; all coefficients constant on K or at the vertices):
+//   int 2 mu eps(u):eps(w) - p div w - q div u
+//   + cb int u.w + (rho/dt - cb) A/3 sum_vertices u.w              (inertia, P0 cb)
+//   + A/3 sum_vertices [pf u.w + pa (u.na)(w.na) + pb (u.nb)(w.nb)]  (line penalties)
+//   = rho int g.w + cb int uo.w + (rho/dt - cb) A/3 sum uo.w + int detOld q
+// plus the Navier slip on boundary edges, L/2 beta (u.t)(w.t) at each end. Integrals of
+// polynomials up to degree 5 are exact, as FreeFEM's default rule (qf5pT); int b^2 (degree 6)
+// takes that rule's value 72/245 A (exact: 81/280 A), as the script's assembly does.
+// Built with ff-c++ by orchestrator.freefem.build_plugin, like slidepm_lines.cpp.
+#include "ff++.hpp"
+#include "AFunction_ext.hpp"
+
+#include <algorithm>
+#include <utility>
+#include <vector>
+
+using namespace Fem2D;
+
+namespace {
+
+const double INT_B = 9.0 / 20.0;          // int b / A
+const double INT_LB = 3.0 / 20.0;         // int lambda_i b / A
+const double INT_BB = 72.0 / 245.0;       // int b^2 / A with the 7-point degree-5 rule
+const double GRAD_BB = 81.0 / 20.0;       // int d_a b d_c b = GRAD_BB A sum_i d_a l_i d_c l_i
+
+// The first numbers of the field pack: rho, mu, 1/dt, gx, gy.
+const int N_PARAMS = 5;
+struct Params {
+  double rho, mu, idt, gx, gy;
+};
+
+// One triangle's geometry: vertex indices, area, gradients of the hats.
+struct Tri {
+  long v[3];
+  double area;
+  double gx[3], gy[3];
+};
+
+Tri triangleAt(const Mesh &Th, long k) {
+  Tri t;
+  for (int j = 0; j < 3; j++) t.v[j] = Th(Th[k][j]);
+  const double x0 = Th(t.v[0]).x, y0 = Th(t.v[0]).y, x1 = Th(t.v[1]).x, y1 = Th(t.v[1]).y;
+  const double x2 = Th(t.v[2]).x, y2 = Th(t.v[2]).y;
+  const double det = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0);
+  t.area = 0.5 * det;
+  const double xs[3] = {x0, x1, x2}, ys[3] = {y0, y1, y2};
+  for (int i = 0; i < 3; i++) {
+    const int j = (i + 1) % 3, m = (i + 2) % 3;
+    t.gx[i] = (ys[j] - ys[m]) / det;
+    t.gy[i] = (xs[m] - xs[j]) / det;
+  }
+  return t;
+}
+
+// The element blocks of one triangle before condensation. Local velocity dofs: (vertex i,
+// component a) -> 2 i + a; bubble component a; pressure at vertex j.
+struct Element {
+  double kvv[6][6];   // velocity-velocity (viscous, inertia, penalties)
+  double kvb[6][2];   // velocity-bubble (inertia only: the viscous coupling vanishes)
+  double kbb[2][2];   // bubble-bubble
+  double kvp[6][3];   // velocity rows, pressure columns (-int p div w)
+  double kbp[2][3];   // bubble rows, pressure columns
+  double fv[6], fb[2], fp[3];
+};
+
+struct Fields {
+  const KN<double> *uox, *uoy, *bx, *by, *cb, *det, *pf, *pa, *pb, *nax, *nay, *nbx, *nby;
+};
+
+void elementOf(const Tri &t, long k, const Params &par, const Fields &f, Element &e) {
+  const double A = t.area, mu = par.mu, cb = (*f.cb)[k];
+  const double lump = (par.rho * par.idt - cb) * A / 3.0;
+  double g[2][3];
+  for (int i = 0; i < 3; i++) { g[0][i] = t.gx[i]; g[1][i] = t.gy[i]; }
+  for (int r = 0; r < 6; r++) for (int c = 0; c < 6; c++) e.kvv[r][c] = 0;
+  // viscous: mu A (delta_ac grad l_i . grad l_j + d_c l_i d_a l_j)
+  for (int i = 0; i < 3; i++) for (int j = 0; j < 3; j++) {
+    const double dot = t.gx[i] * t.gx[j] + t.gy[i] * t.gy[j];
+    for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++)
+      e.kvv[2 * i + a][2 * j + c] = mu * A * ((a == c ? dot : 0.0) + g[c][i] * g[a][j]);
+  }
+  // inertia: consistent cb int l_i l_j, lumped (rho/dt - cb) A/3; line penalties at the vertices
+  for (int i = 0; i < 3; i++) for (int j = 0; j < 3; j++) {
+    const double m = cb * A * (i == j ? 2.0 : 1.0) / 12.0;
+    for (int a = 0; a < 2; a++) e.kvv[2 * i + a][2 * j + a] += m;
+  }
+  for (int i = 0; i < 3; i++) {
+    const long v = t.v[i];
+    const double na[2] = {(*f.nax)[v], (*f.nay)[v]}, nb[2] = {(*f.nbx)[v], (*f.nby)[v]};
+    const double w = A / 3.0;
+    for (int a = 0; a < 2; a++) {
+      e.kvv[2 * i + a][2 * i + a] += lump + w * (*f.pf)[v];
+      for (int c = 0; c < 2; c++)
+        e.kvv[2 * i + a][2 * i + c] += w * ((*f.pa)[v] * na[a] * na[c] + (*f.pb)[v] * nb[a] * nb[c]);
+    }
+  }
+  // bubble blocks
+  for (int r = 0; r < 6; r++) for (int c = 0; c < 2; c++) e.kvb[r][c] = 0;
+  for (int i = 0; i < 3; i++) for (int a = 0; a < 2; a++) e.kvb[2 * i + a][a] = cb * A * INT_LB;
+  double G[2][2] = {{0, 0}, {0, 0}};
+  for (int i = 0; i < 3; i++) for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++) G[a][c] += g[a][i] * g[c][i];
+  const double S = G[0][0] + G[1][1];
+  for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++)
+    e.kbb[a][c] = mu * GRAD_BB * A * ((a == c ? S : 0.0) + G[a][c]) + (a == c ? cb * A * INT_BB : 0.0);
+  // pressure: -int p div(l_i e_a) = -A/3 d_a l_i sum_j p_j; -int p div(b e_a) = A INT_B d_a p
+  for (int i = 0; i < 3; i++) for (int a = 0; a < 2; a++) for (int j = 0; j < 3; j++)
+    e.kvp[2 * i + a][j] = -A / 3.0 * g[a][i];
+  for (int a = 0; a < 2; a++) for (int j = 0; j < 3; j++) e.kbp[a][j] = A * INT_B * g[a][j];
+  // right-hand side
+  const double grav[2] = {par.gx, par.gy};
+  double uo[3][2], bo[2] = {(*f.bx)[k], (*f.by)[k]};
+  for (int i = 0; i < 3; i++) { uo[i][0] = (*f.uox)[t.v[i]]; uo[i][1] = (*f.uoy)[t.v[i]]; }
+  for (int i = 0; i < 3; i++) for (int a = 0; a < 2; a++) {
+    double s = par.rho * grav[a] * A / 3.0 + lump * uo[i][a];
+    for (int j = 0; j < 3; j++) s += cb * A * (i == j ? 2.0 : 1.0) / 12.0 * uo[j][a];
+    s += cb * A * INT_LB * bo[a];
+    e.fv[2 * i + a] = s;
+  }
+  for (int a = 0; a < 2; a++) {
+    double s = par.rho * grav[a] * A * INT_B + cb * A * INT_BB * bo[a];
+    for (int j = 0; j < 3; j++) s += cb * A * INT_LB * uo[j][a];
+    e.fb[a] = s;
+  }
+  for (int j = 0; j < 3; j++) e.fp[j] = (*f.det)[k] * A / 3.0;
+}
+
+void invert2(const double m[2][2], double r[2][2]) {
+  const double d = m[0][0] * m[1][1] - m[0][1] * m[1][0];
+  r[0][0] = m[1][1] / d; r[1][1] = m[0][0] / d;
+  r[0][1] = -m[0][1] / d; r[1][0] = -m[1][0] / d;
+}
+
+Fields fieldsOf(KN<double> *const *a) {
+  Fields f;
+  f.uox = a[0]; f.uoy = a[1]; f.bx = a[2]; f.by = a[3]; f.cb = a[4]; f.det = a[5];
+  f.pf = a[6]; f.pa = a[7]; f.pb = a[8]; f.nax = a[9]; f.nay = a[10]; f.nbx = a[11]; f.nby = a[12];
+  return f;
+}
+
+Params paramsOf(const KN<double> &p) {
+  if (p.N() < N_PARAMS) ExecError("slpmStokes: the field pack lacks rho, mu, 1/dt, gx, gy");
+  Params par = {p[0], p[1], p[2], p[3], p[4]};
+  return par;
+}
+
+// The step's numbers packed into one array by the script (propStokesPack in propagation.edp):
+// rho mu 1/dt gx gy, then 13 blocks: uox uoy (nv) bx by cb det (nt) pf pa pb nax nay nbx nby
+// (nv).
+struct Packed {
+  std::vector<KN<double>> blocks;
+  KN<double> *ptr[13];
+};
+
+void unpack(const KN<double> &all, long nv, long nt, Packed &pk) {
+  const long sizes[13] = {nv, nv, nt, nt, nt, nt, nv, nv, nv, nv, nv, nv, nv};
+  long total = N_PARAMS;
+  for (int b = 0; b < 13; b++) total += sizes[b];
+  if (all.N() != total) ExecError("slpmStokes: the field pack does not match the mesh");
+  pk.blocks.resize(13);
+  long o = N_PARAMS;
+  for (int b = 0; b < 13; b++) {
+    pk.blocks[b].resize(sizes[b]);
+    for (long i = 0; i < sizes[b]; i++) pk.blocks[b][i] = all[o + i];
+    o += sizes[b];
+    pk.ptr[b] = &pk.blocks[b];
+  }
+}
+
+// Slip edges packed by the script: per edge i0 i1 beta tx ty length.
+void addSlip(const KN<double> &slip, std::vector<double> &diag2, long nv) {
+  for (long e = 0; 6 * e + 5 < slip.N(); e++) {
+    const double *s = &slip[6 * e];
+    const long ends[2] = {long(s[0] + 0.5), long(s[1] + 0.5)};
+    const double beta = s[2], tx = s[3], ty = s[4], half = 0.5 * s[5];
+    for (int j = 0; j < 2; j++) {
+      const long v = ends[j];
+      diag2[4 * v + 0] += half * beta * tx * tx;
+      diag2[4 * v + 1] += half * beta * tx * ty;
+      diag2[4 * v + 2] += half * beta * ty * tx;
+      diag2[4 * v + 3] += half * beta * ty * ty;
+    }
+  }
+  (void)nv;
+}
+
+// Assemble the condensed system on the mesh Th. F the field pack; S the slip edges. Out: I, J,
+// V (the matrix as triplets, duplicates summed by FreeFEM) and B (right-hand side). Returns
+// 3 nv.
+long stokesAssemble(pmesh const &pTh, KN<double> *const &pF, KN<double> *const &pS,
+                    KN<long> *const &pI, KN<long> *const &pJ, KN<double> *const &pV,
+                    KN<double> *const &pB) {
+  const Mesh &Th = *pTh;
+  const long nv = Th.nv, nt = Th.nt;
+  Packed pk;
+  unpack(*pF, nv, nt, pk);
+  const Fields f = fieldsOf(pk.ptr);
+  const Params par = paramsOf(*pF);
+  const long n = 3 * nv;
+  std::vector<long> I, J;
+  std::vector<double> V;
+  I.reserve(81 * nt); J.reserve(81 * nt); V.reserve(81 * nt);
+  KN<double> &B = *pB;
+  B.resize(n);
+  B = 0.0;
+  auto put = [&](long r, long c, double v) { I.push_back(r); J.push_back(c); V.push_back(v); };
+  for (long k = 0; k < nt; k++) {
+    const Tri t = triangleAt(Th, k);
+    Element e;
+    elementOf(t, k, par, f, e);
+    double ib[2][2];
+    invert2(e.kbb, ib);
+    // rows/columns of the 9 local unknowns: 6 velocities, 3 pressures
+    long glob[9];
+    for (int i = 0; i < 3; i++) { glob[2 * i] = t.v[i]; glob[2 * i + 1] = nv + t.v[i]; glob[6 + i] = 2 * nv + t.v[i]; }
+    // coupling of each local unknown to the bubbles: C[r][a] (velocity rows: kvb; pressure: kbp^T)
+    double C[9][2];
+    for (int r = 0; r < 6; r++) for (int a = 0; a < 2; a++) C[r][a] = e.kvb[r][a];
+    for (int j = 0; j < 3; j++) for (int a = 0; a < 2; a++) C[6 + j][a] = e.kbp[a][j];
+    // C Kbb^-1
+    double CI[9][2];
+    for (int r = 0; r < 9; r++) for (int a = 0; a < 2; a++) CI[r][a] = C[r][0] * ib[0][a] + C[r][1] * ib[1][a];
+    double K[9][9];
+    for (int r = 0; r < 6; r++) {
+      for (int c = 0; c < 6; c++) K[r][c] = e.kvv[r][c];
+      for (int j = 0; j < 3; j++) { K[r][6 + j] = e.kvp[r][j]; K[6 + j][r] = e.kvp[r][j]; }
+    }
+    for (int i = 0; i < 3; i++) for (int j = 0; j < 3; j++) K[6 + i][6 + j] = 0;
+    for (int r = 0; r < 9; r++) for (int c = 0; c < 9; c++) K[r][c] -= CI[r][0] * C[c][0] + CI[r][1] * C[c][1];
+    double fl[9];
+    for (int r = 0; r < 6; r++) fl[r] = e.fv[r];
+    for (int j = 0; j < 3; j++) fl[6 + j] = e.fp[j];
+    for (int r = 0; r < 9; r++) fl[r] -= CI[r][0] * e.fb[0] + CI[r][1] * e.fb[1];
+    for (int r = 0; r < 9; r++) {
+      B[glob[r]] += fl[r];
+      for (int c = 0; c < 9; c++) if (K[r][c] != 0.0) put(glob[r], glob[c], K[r][c]);
+    }
+  }
+  std::vector<double> slip2(4 * nv, 0.0);
+  addSlip(*pS, slip2, nv);
+  for (long v = 0; v < nv; v++) for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++) {
+    const double s = slip2[4 * v + 2 * a + c];
+    if (s != 0.0) put(a * nv + v, c * nv + v, s);
+  }
+  put(n - 1, n - 1, 0.0);   // the matrix is n x n even if its last entries vanish
+  const long nnz = long(I.size());
+  pI->resize(nnz); pJ->resize(nnz); pV->resize(nnz);
+  for (long m = 0; m < nnz; m++) { (*pI)[m] = I[m]; (*pJ)[m] = J[m]; (*pV)[m] = V[m]; }
+  return n;
+}
+
+// After the solve: the bubbles (OutB: bubble excess x then y, per triangle) and the step's
+// energy terms (OutE, J/m: viscous dissipation dt int 2 mu eps:eps, the penalty work
+// dt sum A_i [pf |u|^2 + pa (u.na)^2 + pb (u.nb)^2], the backward-Euler damping
+// 1/2 [dt cb int |u - uo|^2 + (rho - dt cb) A/3 sum |u - uo|^2], the work of the area
+// predictor's pressure -dt int p detOld, the slip work dt sum L/2 beta (u.t)^2, and the
+// bubble's share dt/2 cb int (|u|^2 - |u_vertex|^2) of the inertia's kinetic energy, lost when
+// the bubble is not carried).
+// U: the solution (3 nv). Returns nt.
+long stokesRecover(pmesh const &pTh, KN<double> *const &pF, KN<double> *const &pS,
+                   KN<double> *const &pU, KN<double> *const &pOutB, KN<double> *const &pOutE) {
+  const Mesh &Th = *pTh;
+  const KN<double> &U = *pU;
+  const long nv = Th.nv, nt = Th.nt;
+  if (U.N() != 3 * nv) ExecError("slpmStokesRecover: the solution does not match the mesh");
+  Packed pk;
+  unpack(*pF, nv, nt, pk);
+  const Fields f = fieldsOf(pk.ptr);
+  const Params par = paramsOf(*pF);
+  const double dt = 1.0 / par.idt;
+  KN<double> &OB = *pOutB, &OE = *pOutE;
+  OB.resize(2 * nt);
+  OE.resize(6);
+  OE = 0.0;
+  for (long k = 0; k < nt; k++) {
+    const Tri t = triangleAt(Th, k);
+    Element e;
+    elementOf(t, k, par, f, e);
+    double ib[2][2];
+    invert2(e.kbb, ib);
+    double ul[6], pl[3];
+    for (int i = 0; i < 3; i++) { ul[2 * i] = U[t.v[i]]; ul[2 * i + 1] = U[nv + t.v[i]]; pl[i] = U[2 * nv + t.v[i]]; }
+    double r[2];
+    for (int a = 0; a < 2; a++) {
+      r[a] = e.fb[a];
+      for (int c = 0; c < 6; c++) r[a] -= e.kvb[c][a] * ul[c];
+      for (int j = 0; j < 3; j++) r[a] -= e.kbp[a][j] * pl[j];
+    }
+    const double c0 = ib[0][0] * r[0] + ib[0][1] * r[1], c1 = ib[1][0] * r[0] + ib[1][1] * r[1];
+    OB[k] = c0; OB[nt + k] = c1;
+    // viscous dissipation: the vertex and bubble parts do not couple
+    const double A = t.area, mu = par.mu, cb = (*f.cb)[k];
+    double G[2][2] = {{0, 0}, {0, 0}};
+    double g[2][3];
+    for (int i = 0; i < 3; i++) { g[0][i] = t.gx[i]; g[1][i] = t.gy[i]; }
+    for (int i = 0; i < 3; i++) for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++) G[a][c] += g[a][i] * g[c][i];
+    double du[2][2] = {{0, 0}, {0, 0}};   // du[a][c] = d_c u_a of the vertex part
+    for (int i = 0; i < 3; i++) for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++) du[a][c] += ul[2 * i + a] * g[c][i];
+    const double epsVV = du[0][0] * du[0][0] + du[1][1] * du[1][1] + 0.5 * (du[0][1] + du[1][0]) * (du[0][1] + du[1][0]);
+    const double cb2[2] = {c0, c1};
+    const double S = G[0][0] + G[1][1];
+    double bub = 0;
+    for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++)
+      bub += cb2[a] * cb2[c] * GRAD_BB * ((a == c ? S : 0.0) + G[a][c]);
+    OE[0] += dt * (2.0 * mu * A * epsVV + mu * A * bub);
+    // backward-Euler damping and penalty work
+    double dv[3][2], dbb[2] = {c0 - (*f.bx)[k], c1 - (*f.by)[k]};
+    for (int i = 0; i < 3; i++) { dv[i][0] = ul[2 * i] - (*f.uox)[t.v[i]]; dv[i][1] = ul[2 * i + 1] - (*f.uoy)[t.v[i]]; }
+    double cons = 0, lumpSum = 0;
+    for (int a = 0; a < 2; a++) {
+      for (int i = 0; i < 3; i++) for (int j = 0; j < 3; j++) cons += dv[i][a] * dv[j][a] * A * (i == j ? 2.0 : 1.0) / 12.0;
+      for (int i = 0; i < 3; i++) cons += 2.0 * dv[i][a] * dbb[a] * A * INT_LB;
+      cons += dbb[a] * dbb[a] * A * INT_BB;
+    }
+    for (int i = 0; i < 3; i++) lumpSum += (dv[i][0] * dv[i][0] + dv[i][1] * dv[i][1]) * A / 3.0;
+    OE[2] += 0.5 * (dt * cb * cons + (par.rho - dt * cb) * lumpSum);
+    for (int i = 0; i < 3; i++) {
+      const long v = t.v[i];
+      const double ux = ul[2 * i], uy = ul[2 * i + 1];
+      const double una = ux * (*f.nax)[v] + uy * (*f.nay)[v], unb = ux * (*f.nbx)[v] + uy * (*f.nby)[v];
+      OE[1] += dt * A / 3.0 * ((*f.pf)[v] * (ux * ux + uy * uy) + (*f.pa)[v] * una * una + (*f.pb)[v] * unb * unb);
+    }
+    OE[3] += -dt * (*f.det)[k] * A / 3.0 * (pl[0] + pl[1] + pl[2]);
+    for (int a = 0; a < 2; a++) {
+      double su = 0;
+      for (int i = 0; i < 3; i++) su += ul[2 * i + a];
+      OE[5] += 0.5 * dt * cb * A * (2.0 * cb2[a] * su * INT_LB + cb2[a] * cb2[a] * INT_BB);
+    }
+  }
+  const KN<double> &slip = *pS;
+  for (long e = 0; 6 * e + 5 < slip.N(); e++) {
+    const double *s = &slip[6 * e];
+    const long ends[2] = {long(s[0] + 0.5), long(s[1] + 0.5)};
+    for (int j = 0; j < 2; j++) {
+      const double ut = U[ends[j]] * s[3] + U[nv + ends[j]] * s[4];
+      OE[4] += dt * 0.5 * s[5] * s[2] * ut * ut;
+    }
+  }
+  return nt;
+}
+
+// Kinetic energy [J/m] 1/2 rho int |u|^2 of the P1b velocity with vertex values (VX, VY) and
+// bubble excess (BX, BY) per triangle on Th, with the quadrature of the solve (int b^2 as
+// above): the kinetic energy of the energy budget with the carried bubble.
+double kineticP1b(pmesh const &pTh, KN<double> *const &pVX, KN<double> *const &pVY,
+                  KN<double> *const &pBX, KN<double> *const &pBY, const double &rho) {
+  const Mesh &Th = *pTh;
+  const KN<double> &VX = *pVX, &VY = *pVY, &BX = *pBX, &BY = *pBY;
+  if (VX.N() != Th.nv || VY.N() != Th.nv || BX.N() != Th.nt || BY.N() != Th.nt)
+    ExecError("slpmKineticP1b: the arrays do not match the mesh");
+  double total = 0;
+  for (long k = 0; k < Th.nt; k++) {
+    const Tri t = triangleAt(Th, k);
+    const double A = t.area, b[2] = {BX[k], BY[k]};
+    for (int a = 0; a < 2; a++) {
+      const KN<double> &V = a == 0 ? VX : VY;
+      double quad = 0, sum = 0;
+      for (int i = 0; i < 3; i++) {
+        sum += V[t.v[i]];
+        for (int j = 0; j < 3; j++) quad += V[t.v[i]] * V[t.v[j]] * (i == j ? 2.0 : 1.0) / 12.0;
+      }
+      total += A * (quad + 2.0 * b[a] * sum * INT_LB + b[a] * b[a] * INT_BB);
+    }
+  }
+  return 0.5 * rho * total;
+}
+
+}  // namespace
+
+static void InitSlidepmStokes() {
+  typedef KN<double> *pA;
+  typedef KN<long> *pL;
+  Global.Add("slpmStokesAssemble", "(", new OneOperator7_<long, pmesh, pA, pA, pL, pL, pA, pA>(stokesAssemble));
+  Global.Add("slpmStokesRecover", "(", new OneOperator6_<long, pmesh, pA, pA, pA, pA, pA>(stokesRecover));
+  Global.Add("slpmKineticP1b", "(", new OneOperator6_<double, pmesh, pA, pA, pA, pA, double>(kineticP1b));
+}
+
+LOADFUNC(InitSlidepmStokes)
