@@ -28,7 +28,7 @@ sys.path.insert(0, str(ROOT / "tests"))
 
 from orchestrator.case import load_case  # noqa: E402
 from orchestrator.stages import propagation  # noqa: E402
-from propagation_fixtures import run_propagation  # noqa: E402
+from propagation_fixtures import default_params, run_propagation  # noqa: E402
 
 PATHS = {
     "old": {"propCarryBubble": False, "propStokesKernel": 0},
@@ -41,13 +41,15 @@ PARTS = ("setup", "solve", "state", "move", "boundary_corrections", "remeshing",
 
 def demo_flow() -> dict:
     """The demo scene's flow at its shipped mesh and step (case demo-scene)."""
-    params = json.loads((ROOT / "tests" / "data" / "demo_scene_flow" / "params.json").read_text())["params"]
+    params = default_params()
+    params.update(json.loads((ROOT / "tests" / "data" / "demo_scene_flow" / "params.json").read_text())["params"])
     case = load_case(ROOT / "cases" / "demo-scene" / "case.toml")
     prop = case.section("propagation")
     params.update(propMeshSize=prop["mesh_size"], propWallMeshSize=prop["wall_mesh_size"],
                   propWallRefineDist=prop["wall_refine_distance"], propDt=prop["time_step"],
                   propTEnd=prop["end_time"], propAreaPredictor=True, propPinch=True,
-                  propCornerHoldAngle=20.0, propVtkEvery=0, propReleaseSolves=3)
+                  propCornerHoldAngle=20.0, propVtkEvery=0, propReleaseSolves=3,
+                  propLinesKernel=1)
     return params
 
 

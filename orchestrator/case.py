@@ -12,6 +12,7 @@ import difflib
 import math
 import re
 import tomllib
+import unicodedata
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -597,10 +598,22 @@ class Case:
     name: str  # the case's folder-safe name (file stem)
     data: dict[str, Any]  # validated sections with defaults filled
     overrides: list[str] = field(default_factory=list)  # the --set texts applied, in order
+    allow_scripts: bool = False  # run the FreeFEM scripts next to the case file (--allow-scripts)
 
     @property
     def folder(self) -> Path:
         return self.path.parent
+
+    @property
+    def script_dirs(self) -> list[Path]:
+        """Where a stage looks for a script that replaces SLIDE-PM's: the case's folder, when
+        the user allowed it (a FreeFEM script can run any shell command)."""
+        return [self.folder] if self.allow_scripts else []
+
+    @property
+    def script_overrides(self) -> list[Path]:
+        """The stage scripts next to the case file that would replace SLIDE-PM's."""
+        return script_overrides(self.folder)
 
     @property
     def stages(self) -> list[str]:
@@ -617,11 +630,19 @@ def parse_override(text: str) -> tuple[list[str], Any]:
         raise CaseError([Problem("--set", text, _MISSING, "an override must look like "
                                  "section.key=value", "write e.g. --set seepage.table_depth=3.0")])
     path, raw = text.split("=", 1)
+    keys = [p.strip() for p in path.strip().split(".")]
+    if len(keys) < 2 or not all(keys):
+        raise CaseError([Problem("--set", text, _MISSING, "an override must look like "
+                                 "section.key=value, with a section and a key before the '='",
+                                 "write e.g. --set seepage.table_depth=3.0")])
+    if "\n" in raw or "\r" in raw:
+        raise CaseError([Problem("--set", text, _MISSING, "the value holds a line break",
+                                 "give the value on one line")])
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
-    return [p for p in path.strip().split(".") if p], value
+    return keys, value
 
 
 def toml_value(value: Any) -> str:
@@ -652,8 +673,21 @@ def override_texts(settings: dict[str, Any]) -> list[str]:
     return [f"{key}={toml_value(value)}" for key, value in settings.items()]
 
 
-def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
-    """Read, complete and validate a case file; raise :class:`CaseError` with every problem."""
+#: The stage scripts a case folder can replace (templates/overrides/README.md).
+STAGE_SCRIPTS = ("seepage.edp", "slope.edp", "propagation.edp", "structure.edp")
+
+
+def script_overrides(folder: Path) -> list[Path]:
+    """The stage scripts in ``folder`` that would replace SLIDE-PM's own."""
+    return [Path(folder) / name for name in STAGE_SCRIPTS if (Path(folder) / name).is_file()]
+
+
+def load_case(path: str | Path, overrides: Sequence[str] = (), allow_scripts: bool = False) -> Case:
+    """Read, complete and validate a case file; raise :class:`CaseError` with every problem.
+
+    A FreeFEM script next to the case file replaces SLIDE-PM's only with ``allow_scripts``: a
+    script can run any command, and a case folder may come from anyone. Without it such a case
+    is refused, naming the scripts."""
     path = Path(path)
     if path.is_dir():
         path = path / "case.toml"
@@ -662,6 +696,14 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
         raise CaseError([Problem(fname, "", _MISSING, "no such case file",
                                  "give the path of a case .toml file, or a shipped case name "
                                  "from `slidepm list`")])
+    scripts = script_overrides(path.parent)
+    if scripts and not allow_scripts:
+        raise CaseError([Problem(fname, "", _MISSING,
+                                 f"its folder holds FreeFEM script(s) that would replace "
+                                 f"SLIDE-PM's: {', '.join(p.name for p in scripts)} (a FreeFEM "
+                                 f"script can run any command)",
+                                 "read them, then run with --allow-scripts to use them, or move "
+                                 "them out of the case's folder")])
     raw = _read_with_base(path, [])
     for text in overrides:
         keys, value = parse_override(text)
@@ -684,7 +726,7 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
     if problems:
         raise CaseError(problems)
     return Case(path, _safe_name(path.stem if path.stem != "case" else path.parent.name), data,
-                list(overrides))
+                list(overrides), allow_scripts)
 
 
 def _read_toml(path: Path) -> dict:
@@ -709,9 +751,26 @@ def _merge(base: dict, top: dict) -> dict:
     return out
 
 
+def _anchor_paths(raw: dict, path: Path) -> None:
+    """Resolve the path-valued keys of one case file against that file's folder (a base case's
+    files are its own, not the extending case's) and keep them inside it."""
+    load = raw.get("structure", {}).get("load") if isinstance(raw.get("structure"), dict) else None
+    if not isinstance(load, dict) or not isinstance(load.get("pressure_file"), str):
+        return
+    folder = path.resolve().parent
+    target = (folder / load["pressure_file"]).resolve()
+    if not target.is_relative_to(folder):
+        raise CaseError([Problem(str(path), "structure.load.pressure_file", load["pressure_file"],
+                                 "lies outside the case file's folder",
+                                 "copy the CSV next to the case file (or into a folder below it) "
+                                 "and name it relative to the case file")])
+    load["pressure_file"] = str(target)
+
+
 def _read_with_base(path: Path, chain: list[Path]) -> dict:
     """The case's TOML, on top of the case it extends (case.extends), recursively."""
     raw = _read_toml(path)
+    _anchor_paths(raw, path)
     extends = raw.get("case", {}).get("extends") if isinstance(raw.get("case"), dict) else None
     if extends is None:
         return raw
@@ -738,7 +797,11 @@ def _read_with_base(path: Path, chain: list[Path]) -> dict:
 
 
 def _safe_name(text: str) -> str:
-    return re.sub(r"[^A-Za-z0-9_.-]+", "_", text) or "case"
+    """A run-folder name from a case's file or folder name: letters (accents dropped), digits,
+    '_', '-' and inner dots only, never '.' or '..' or a leading dot."""
+    ascii_text = unicodedata.normalize("NFKD", text).encode("ascii", "ignore").decode()
+    name = re.sub(r"[^A-Za-z0-9_.-]+", "_", ascii_text).strip(".")
+    return name if name.strip("._-") else "case"
 
 
 def _check_sections(raw: dict, schema: dict[str, Section], fname: str, prefix: str,
@@ -1182,16 +1245,21 @@ def _read_pressure_file(path: Path, fname: str, problems: list[Problem]):
         problems.append(Problem(fname, key, str(path), "names no file",
                                 "give the CSV's path relative to the case file"))
         return None
+    if path.stat().st_size > 10_000_000:
+        problems.append(Problem(fname, key, str(path), "is larger than 10 MB",
+                                "give a table of heights and pressures"))
+        return None
     heights, pressures = [], []
-    for n, line in enumerate(path.read_text(errors="replace").splitlines()[1:], start=2):
+    for n, line in enumerate(path.read_text(encoding="utf-8-sig", errors="replace").splitlines()[1:],
+                             start=2):
         if not line.strip():
             continue
         cells = [c.strip() for c in line.split(",")]
         try:
             h, p = float(cells[0]), float(cells[1])
         except (ValueError, IndexError):
-            problems.append(Problem(fname, key, str(path), f"line {n} is not two numbers "
-                                    f"({line[:60]!r})", "write height [m], pressure [Pa] per line"))
+            problems.append(Problem(fname, key, str(path), f"line {n} is not two numbers",
+                                    "write height [m], pressure [Pa] per line"))
             return None
         if not (math.isfinite(h) and math.isfinite(p)) or h < 0 or p < 0:
             problems.append(Problem(fname, key, str(path), f"line {n} has a negative or "

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 from pathlib import Path
 
@@ -9,11 +10,25 @@ from . import __version__
 from .case import STAGES, CaseError, Problem, load_case
 from .freefem import FreeFemError, FreeFemNotFound
 from . import presets
-from .pipeline import StageFailed, run_case
+from .pipeline import RunFolderError, StageFailed, run_case
 
 CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
 
 EXIT_CASE_ERROR, EXIT_STAGE_FAILED, EXIT_NO_FREEFEM, EXIT_INTERRUPTED = 2, 3, 4, 130
+
+
+class Interrupted(KeyboardInterrupt):
+    """A termination signal, handled like Ctrl-C: the FreeFEM child is stopped and the stage is
+    recorded as interrupted; the exit code is 128 + the signal's number."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = signum
+        self.signal_name = signal.Signals(signum).name
+
+
+def _raise_interrupted(signum, _frame):
+    raise Interrupted(signum)
 
 
 def shipped_cases() -> dict[str, Path]:
@@ -31,25 +46,76 @@ def resolve_case_path(text: str) -> Path:
     return path  # load_case reports it missing, with the fix
 
 
+def _scripts_note(case) -> str:
+    scripts = case.script_overrides
+    return (f"; runs its own FreeFEM script(s) {', '.join(p.name for p in scripts)} "
+            "(--allow-scripts)") if scripts else ""
+
+
 def _cmd_validate(args) -> int:
-    case = load_case(resolve_case_path(args.case), args.set or [])
-    print(f"{case.path}: valid; stages {', '.join(case.stages)}")
+    case = load_case(resolve_case_path(args.case), args.set or [], args.allow_scripts)
+    print(f"{case.path}: valid; stages {', '.join(case.stages)}{_scripts_note(case)}")
     return 0
 
 
+#: The verdict block at the end of a run: (stage, figure, label, scale, unit, digits).
+VERDICT = (
+    ("slope", "critical_water_depth", "critical water level (depth below ground)", 1.0, "m", 3),
+    ("slope", "triggered_area", "triggered area", 1.0, "m2 per m", 3),
+    ("propagation", "arrival_time", "arrival at the building", 1.0, "s", 3),
+    ("propagation", "peak_impact_force_windowed", "peak impact force (windowed)", 1e-3, "kN/m", 3),
+    ("structure", "peak_force_per_width", "demand (governing load)", 1e-3, "kN/m", 3),
+    ("structure", "structural_yield_force", "structural yield force", 1e-3, "kN", 3),
+    ("structure", "capacity_per_width", "capacity", 1e-3, "kN/m", 3),
+    ("structure", "capacity_demand_ratio", "capacity / demand", 1.0, "-", 3),
+)
+
+
+def verdict_lines(summary: dict) -> list[str]:
+    """The run's verdict for the terminal: damage class first, then the key values with units,
+    and every stage that did not finish."""
+    stages = summary.get("stages", {})
+    lines = []
+    st = stages.get("structure", {}).get("figures", {})
+    if st.get("damage_class") is not None:
+        lines.append(f"verdict: damage class {st['damage_class']} ({st.get('damage_state', '')})"
+                     + (f", governed by the {st['governing_load']} load" if st.get("governing_load") else ""))
+    for stage, key, label, scale, unit, digits in VERDICT:
+        value = stages.get(stage, {}).get("figures", {}).get(key)
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            lines.append(f"  {label}: {value * scale:.{digits}g} {unit}")
+    for stage, entry in stages.items():
+        status = entry.get("status")
+        if status != "done":
+            lines.append(f"  {stage}: {status}: {entry.get('error') or entry.get('reason', '')}")
+        checks = entry.get("figures", {}).get("checks", {})
+        failed = [k for k, v in checks.items() if k != "ok" and v is False] if isinstance(checks, dict) else []
+        if failed:
+            lines.append(f"  {stage}: checks failed: {', '.join(failed)}")
+    return lines
+
+
 def _cmd_run(args) -> int:
-    case = load_case(resolve_case_path(args.case), args.set or [])
+    case = load_case(resolve_case_path(args.case), args.set or [], args.allow_scripts)
     stages = args.stages or case.stages
+    missing = [s for s in stages if s not in case.stages]
+    if missing:
+        raise CaseError([Problem(str(case.path), "case.stages", case.stages,
+                                 f"does not list {', '.join(missing)} (given to --stages)",
+                                 f"run some of {', '.join(case.stages)}, or add the stage to "
+                                 "case.stages")])
+    if case.script_overrides:
+        print(f"note: {case.path} runs its own FreeFEM script(s): "
+              f"{', '.join(str(p) for p in case.script_overrides)}")
     summary = run_case(case, Path(args.out), stages, make_figures=not args.no_figures,
                        force=args.force)
     run_dir = Path(args.out) / case.name
-    print(f"summary: {run_dir / 'summary.json'}")
     for stage, entry in summary["stages"].items():
-        figs = entry.get("figures", {})
-        keys = [k for k, v in figs.items() if isinstance(v, (int, float)) and not isinstance(v, bool)]
-        shown = ", ".join(f"{k} = {figs[k]:.4g}" for k in keys[:6])
         status = "reused" if entry.get("reused") else entry.get("status")
-        print(f"  {stage}: {status}; {shown}")
+        print(f"  {stage}: {status} ({entry.get('timings', {}).get('total', 0):.0f} s)")
+    for line in verdict_lines(summary):
+        print(line)
+    print(f"summary: {run_dir / 'summary.json'}; report: slidepm report {run_dir}")
     return 0
 
 
@@ -144,12 +210,17 @@ def build_parser() -> argparse.ArgumentParser:
     p_run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     p_run.add_argument("--force", action="store_true", help="rerun every stage, even those whose "
                        "inputs are unchanged since their last run in the run folder")
+    p_run.add_argument("--allow-scripts", action="store_true", help="run the FreeFEM scripts "
+                       "next to the case file in place of SLIDE-PM's (a script can run any "
+                       "command: read them first)")
     p_run.set_defaults(func=_cmd_run)
 
     p_val = sub.add_parser("validate", help="check a case file without running anything",
                            description="Check CASE: keys, types, units, ranges, geometry.")
     p_val.add_argument("case")
     p_val.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE")
+    p_val.add_argument("--allow-scripts", action="store_true",
+                       help="accept the FreeFEM scripts next to the case file")
     p_val.set_defaults(func=_cmd_validate)
 
     p_study = sub.add_parser("study", help="measure speed against accuracy over settings",
@@ -196,8 +267,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    for signum in (signal.SIGTERM, signal.SIGHUP):
+        signal.signal(signum, _raise_interrupted)
     try:
         return args.func(args)
+    except RunFolderError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CASE_ERROR
     except CaseError as exc:
         print(f"invalid case ({len(exc.problems)} problem{'s' if len(exc.problems) != 1 else ''}):",
               file=sys.stderr)
@@ -214,9 +290,11 @@ def main(argv: list[str] | None = None) -> int:
     except FreeFemError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_STAGE_FAILED
-    except KeyboardInterrupt:
-        print("interrupted: finished stages are kept in the run folder", file=sys.stderr)
-        return EXIT_INTERRUPTED
+    except KeyboardInterrupt as exc:
+        name = getattr(exc, "signal_name", "SIGINT")
+        print(f"interrupted ({name}): the FreeFEM run was stopped; finished stages are kept in "
+              "the run folder and the stage is recorded as interrupted", file=sys.stderr)
+        return 128 + getattr(exc, "signum", signal.SIGINT)
 
 
 if __name__ == "__main__":

@@ -94,6 +94,21 @@ class FreeFemTimeout(FreeFemError):
 _ERRORS_BY_CODE = {1: FreeFemCompileError, 2: FreeFemLoadError, 8: FreeFemRuntimeError}
 
 
+class FreeFemKilled(FreeFemError):
+    kind = "killed by a signal"
+
+
+def _die_with_parent() -> None:
+    """In the FreeFEM child, before exec: a SIGKILL when slidepm dies, even by kill -9 (Linux
+    prctl PR_SET_PDEATHSIG), so that no FreeFem++ is left running without its time limit."""
+    try:
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def find_freefem() -> str:
     """Path of the FreeFem++ executable: ``$SLIDEPM_FREEFEM`` if set, else ``FreeFem++`` on PATH."""
     override = os.environ.get("SLIDEPM_FREEFEM")
@@ -375,6 +390,7 @@ def run_script(
             text=True,
             errors="replace",
             start_new_session=True,
+            preexec_fn=_die_with_parent,
         )
 
         def pump() -> None:
@@ -410,6 +426,13 @@ def run_script(
         raise FreeFemTimeout(target, proc.returncode,
                              f"stopped after {timeout:g} s; raise the stage's time limit "
                              "(run.time_limit) or coarsen the mesh", log_path)
+    if proc.returncode is not None and proc.returncode < 0:
+        name = signal.Signals(-proc.returncode).name if -proc.returncode in signal.valid_signals() \
+            else f"signal {-proc.returncode}"
+        hint = (" (the system's out-of-memory killer sends it: coarsen the mesh)"
+                if -proc.returncode == signal.SIGKILL else "")
+        raise FreeFemKilled(target, proc.returncode, f"FreeFem++ was killed by {name}{hint}",
+                            log_path)
     if proc.returncode != 0:
         text = log_path.read_text(errors="replace")
         cls = _ERRORS_BY_CODE.get(proc.returncode, FreeFemError)

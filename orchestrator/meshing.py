@@ -7,6 +7,8 @@ FreeFEM's ``gmshload`` reads.
 """
 from __future__ import annotations
 
+import signal
+
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
@@ -178,7 +180,18 @@ def mesh_regions(
         gmsh.write(str(path))
     finally:
         gmsh.finalize()
+        _restore_signal_handlers()
     return read_mesh_info(path)
+
+
+def _restore_signal_handlers() -> None:
+    """gmsh installs its own C-level handlers of SIGINT, SIGTERM and friends, which end the
+    process without Python knowing: register Python's own again, so that slidepm's (stop the
+    FreeFEM child, record the stage as interrupted) keep working after a mesh was made."""
+    for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        handler = signal.getsignal(signum)
+        if handler is not None:
+            signal.signal(signum, handler)
 
 
 def read_mesh_info(path: Path) -> MeshInfo:

@@ -14,8 +14,10 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import fcntl
 import hashlib
 import json
+import os
 import shutil
 import time
 from pathlib import Path
@@ -25,7 +27,8 @@ from shapely.geometry import LineString
 
 from . import __version__, coupling, figures, geometry
 from .case import Case, slope_outline
-from .freefem import FreeFemError, included_library, loaded_plugins, resolve_script
+from .freefem import (FreeFemError, FreeFemNotFound, included_library, loaded_plugins,
+                      resolve_script)
 from .stages import propagation, seepage, slope, structure
 from .stages.base import StageResult
 
@@ -50,6 +53,62 @@ def _now() -> str:
 
 class HandOverError(RuntimeError):
     pass
+
+
+class RunFolderError(RuntimeError):
+    """The run folder cannot take this run (another case's, or another run is writing to it)."""
+
+
+def _file_sha256(path: Path) -> str | None:
+    try:
+        return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    except OSError:
+        return None
+
+
+def _figures_sha256(figures: dict) -> str:
+    return hashlib.sha256(json.dumps(figures, sort_keys=True, default=_jsonable).encode()).hexdigest()
+
+
+def write_json_atomically(path: Path, data) -> None:
+    """Write JSON to a temporary file beside ``path`` and rename it over ``path``: a full disk
+    or a kill leaves the old file whole, never half of the new one."""
+    path = Path(path)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        with open(tmp, "w", encoding="utf-8") as out:
+            out.write(json.dumps(data, indent=2, default=_jsonable))
+            out.flush()
+            os.fsync(out.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _claim_run_folder(case: Case, run_dir: Path):
+    """Lock ``run_dir`` for this run (an open file holding an exclusive lock, to keep open
+    while the run lasts) after checking that it is this case's: a run folder of another case
+    file with the same name is never overwritten."""
+    summary_path = run_dir / "summary.json"
+    if summary_path.is_file():
+        try:
+            owner = json.loads(summary_path.read_text()).get("case_file")
+        except (OSError, json.JSONDecodeError, AttributeError):
+            owner = None
+        if owner and Path(owner).resolve() != Path(case.path).resolve():
+            raise RunFolderError(
+                f"the run folder {run_dir} holds the runs of another case file, {owner} (this "
+                f"case is {case.path}; both are named {case.name!r}): give this run another "
+                "--out, or remove that folder")
+    lock = open(run_dir / ".slidepm.lock", "w")
+    try:
+        fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        lock.close()
+        raise RunFolderError(f"another slidepm run is writing to {run_dir}: wait for it to "
+                             "finish, or give this run another --out") from None
+    return lock
 
 
 class NothingToDo(RuntimeError):
@@ -139,7 +198,7 @@ def _jsonable(value):
 
 def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
     """SHA-256 of everything a stage's result depends on (see the module docstring)."""
-    script = resolve_script(STAGE_MODULES[stage].SCRIPT, [case.folder]).read_text()
+    script = resolve_script(STAGE_MODULES[stage].SCRIPT, case.script_dirs).read_text()
     material = {
         "stage": stage, "version": __version__,
         "sections": {name: case.data.get(name) for name in STAGE_SECTIONS[stage]},
@@ -155,6 +214,18 @@ def stage_fingerprint(case: Case, stage: str, inputs: dict) -> str:
 
 
 def _reusable(entry: dict | None, fingerprint: str) -> bool:
+    """See _reusable_entry; the result file and the recorded figures must be the ones the stage
+    finished with (their hashes)."""
+    if not _reusable_entry(entry, fingerprint):
+        return False
+    result_hash = entry.get("result_sha256")
+    if result_hash and _file_sha256(Path(entry["folder"]) / "result.json") != result_hash:
+        return False
+    figures_hash = entry.get("figures_sha256")
+    return not figures_hash or _figures_sha256(entry.get("figures", {})) == figures_hash
+
+
+def _reusable_entry(entry: dict | None, fingerprint: str) -> bool:
     """Whether a stage's earlier run can stand for this one: finished, same inputs, its result
     on disk, and not cut short by the wall-clock limit (run.time_limit is not an input of the
     fingerprint, so a rerun with a longer limit must not get the cut run back)."""
@@ -190,7 +261,22 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
         raise StageFailed(unknown[0], f"stage {unknown[0]!r} is not available in this version "
                           f"(available: {', '.join(STAGE_MODULES)})", Path("-"))
     run_dir = Path(out_root) / case.name
-    run_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RunFolderError(f"cannot make the run folder {run_dir} ({exc.strerror}): give a "
+                             "writable --out") from None
+    if not os.access(run_dir, os.W_OK):
+        raise RunFolderError(f"the run folder {run_dir} is not writable: give a writable --out")
+    lock = _claim_run_folder(case, run_dir)
+    try:
+        return _run_stages(case, out_root, run_dir, stages, echo, make_figures, force)
+    finally:
+        lock.close()
+
+
+def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], echo,
+                make_figures: bool, force: bool) -> dict:
     summary_path = run_dir / "summary.json"
     summary = {"case": case.name, "case_file": str(case.path), "slidepm_version": __version__,
                "overrides": list(case.overrides), "started": _now(), "stages": {},
@@ -199,13 +285,17 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
     if summary_path.is_file():
         try:
             previous_stages = json.loads(summary_path.read_text()).get("stages", {})
-        except json.JSONDecodeError:
-            pass
+        except (json.JSONDecodeError, AttributeError, OSError):
+            previous_stages = {}
+        if not isinstance(previous_stages, dict):
+            previous_stages = {}
     summary["stages"] = {k: v for k, v in previous_stages.items() if k not in stages}
+
+    summary["script_overrides"] = [str(p) for p in case.script_overrides] if case.allow_scripts else []
 
     def save() -> None:
         summary["updated"] = _now()
-        summary_path.write_text(json.dumps(summary, indent=2))
+        write_json_atomically(summary_path, summary)
 
     # Stages not run now but finished before in this run folder can feed the ones that run.
     results: dict[str, StageResult] = {
@@ -261,20 +351,40 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
             summary["stages"][stage] = {"status": "failed", "error": str(exc),
                                         "timings": {"total": time.monotonic() - t0}}
             save()
+            if isinstance(exc, FreeFemNotFound):
+                raise  # no FreeFEM (or no compiler for a plugin): exit code 4, the install hint
             raise StageFailed(stage, str(exc), summary_path) from None
-        except KeyboardInterrupt:
-            summary["stages"][stage] = {"status": "interrupted"}
+        except KeyboardInterrupt as exc:
+            summary["stages"][stage] = {"status": "interrupted",
+                                        "signal": getattr(exc, "signal_name", "SIGINT")}
             save()
             raise
+        except (OSError, ValueError, KeyError, IndexError, TypeError, RuntimeError) as exc:
+            # a failure in our own code after FreeFEM ran (a mesher, a result file): the stage's
+            # files stay where they are, the failure is recorded, nothing finished is lost
+            message = (f"{exc.__class__.__name__} in slidepm after the stage's run: {exc} (its "
+                       f"files are kept in {folder}; please report this with them)")
+            summary["stages"][stage] = {"status": "failed", "error": message,
+                                        "timings": {"total": time.monotonic() - t0}}
+            save()
+            raise StageFailed(stage, message, summary_path) from None
         if make_figures:
             t_fig = time.monotonic()
-            pictures = figures.stage_figures(case, result)
-            result.files.update(pictures)
+            try:
+                pictures = figures.stage_figures(case, result)
+                result.files.update(pictures)
+            except Exception as exc:  # a figure is never worth a finished stage
+                result.warnings.append(f"the figures could not be drawn ({exc.__class__.__name__}: "
+                                       f"{exc}); the results are complete, run with --no-figures "
+                                       "to skip them")
             result.timings["figures"] = time.monotonic() - t_fig
         result.timings["total"] = time.monotonic() - t0
         results[stage] = result
         entry = {"status": "done", **result.to_json(), "fingerprint": fingerprint,
-                 "finished": _now(), "reused": False}
+                 "finished": _now(), "reused": False,
+                 "result_sha256": _file_sha256(folder / "result.json"),
+                 "figures_sha256": _figures_sha256(json.loads(json.dumps(result.figures,
+                                                                         default=_jsonable)))}
         summary["stages"][stage] = entry
         summary["warnings"] += [f"{stage}: {w}" for w in result.warnings]
         save()

@@ -58,8 +58,9 @@ def test_script_override_in_case_folder_is_used_and_logged(demo_case_dir, tmp_pa
     (demo_case_dir / "seepage.edp").write_text(edited)
     out = tmp_path / "runs"
     proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--no-figures",
-                   "--stages", "seepage")
+                   "--stages", "seepage", "--allow-scripts")
     assert proc.returncode == 0, proc.stderr
+    assert "runs its own FreeFEM script(s)" in proc.stdout and "seepage.edp" in proc.stdout
     stage = out / "demo" / "seepage"
     assert json.loads((stage / "result.json").read_text())["edited_by_engineer"] == 1
     assert f"from {demo_case_dir / 'seepage.edp'}" in (stage / "freefem.log").read_text()
@@ -68,7 +69,8 @@ def test_script_override_in_case_folder_is_used_and_logged(demo_case_dir, tmp_pa
 def test_failing_stage_exits_non_zero_and_keeps_summary(demo_case_dir, tmp_path):
     (demo_case_dir / "seepage.edp").write_text((DATA / "broken" / "runtime_error.edp").read_text())
     out = tmp_path / "runs"
-    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--stages", "seepage")
+    proc = slidepm("run", str(demo_case_dir), "--out", str(out), "--stages", "seepage",
+                   "--allow-scripts")
     assert proc.returncode == 3
     assert "Traceback" not in proc.stderr
     assert "runtime error" in proc.stderr and "Out of bound" in proc.stderr

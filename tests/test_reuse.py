@@ -59,7 +59,8 @@ def _copy_case(tmp_path: Path, name: str) -> Path:
 
 
 def _run(path: Path, out: Path, **kw) -> dict:
-    return pipeline.run_case(load_case(path), out, echo=lambda _: None, make_figures=False, **kw)
+    case = load_case(path, allow_scripts=True)
+    return pipeline.run_case(case, out, echo=lambda _: None, make_figures=False, **kw)
 
 
 def test_unchanged_stages_are_reused_and_a_change_reruns_only_what_it_feeds(tmp_path, fake_chain):

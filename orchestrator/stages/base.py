@@ -2,9 +2,12 @@
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from ..freefem import FreeFemError
 
 
 @dataclass
@@ -23,9 +26,51 @@ class StageResult:
                 "timings": self.timings, "files": self.files, "warnings": self.warnings}
 
 
+class ResultError(FreeFemError):
+    """A stage's result.json is missing, unreadable or holds a non-finite number."""
+
+    kind = "result unusable"
+
+    def __init__(self, path: Path, detail: str):
+        super().__init__(Path(path), None, detail, Path(path).parent / "freefem.log")
+
+    def _message(self) -> str:
+        return f"{self.script}: {self.error_line}; see {self.log_path}"
+
+
+def _non_finite(value: Any, where: str = "") -> str | None:
+    """The key path of the first NaN or infinite number in a parsed JSON value, or None."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return where or "(top)"
+    if isinstance(value, dict):
+        for key, item in value.items():
+            found = _non_finite(item, f"{where}.{key}" if where else str(key))
+            if found:
+                return found
+    if isinstance(value, list):
+        for k, item in enumerate(value):
+            found = _non_finite(item, f"{where}[{k}]")
+            if found:
+                return found
+    return None
+
+
 def read_result_json(folder: Path) -> dict[str, Any]:
-    """The result.json a FreeFEM script wrote (never the log)."""
+    """The result.json a FreeFEM script wrote (never the log): an object of finite numbers
+    (null where a value does not exist), or a ResultError that says what is wrong with it."""
     path = Path(folder) / "result.json"
     if not path.is_file():
-        raise FileNotFoundError(f"{path} was not written: the script ended before its results")
-    return json.loads(path.read_text())
+        raise ResultError(path, "was not written: the script ended before its results")
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ResultError(path, f"is not valid JSON ({exc.__class__.__name__} at "
+                          f"{getattr(exc, 'pos', '?')}): it was cut short or edited; rerun the "
+                          "stage with --force") from None
+    if not isinstance(data, dict):
+        raise ResultError(path, "does not hold a JSON object; rerun the stage with --force")
+    bad = _non_finite(data)
+    if bad:
+        raise ResultError(path, f"holds a non-finite number at {bad}: the solve diverged; "
+                          "refine the stage's mesh or shorten its step")
+    return data

@@ -111,7 +111,7 @@ def _solve(case: Case, folder: Path, mass: list, lines: list[BoundaryLine], mu: 
     freefem.write_params(folder / "params.idp", params, header=f"stage propagation of case {case.name}")
     try:
         return freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
-                                  override_dirs=[case.folder], progress=progress)
+                                  override_dirs=case.script_dirs, progress=progress)
     except freefem.FreeFemError as exc:
         # Return code 3: the solver stopped itself and wrote its diagnosis into result.json.
         if exc.returncode == 3 and (folder / "result.json").is_file():
@@ -206,7 +206,7 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
         factor, extra, warnings = _calibrate(case, folder, mass, lines, mu, progress)
         mu, lines = _scaled(case, mu, lines, factor)
         elapsed = time.monotonic() - t0 - t_prep
-        script = str(freefem.resolve_script(SCRIPT, [case.folder]))
+        script = str(freefem.resolve_script(SCRIPT, case.script_dirs))
     else:
         run_info = _solve(case, folder, mass, lines, mu, progress)
         elapsed, script = run_info.elapsed, str(run_info.script_source)

@@ -27,7 +27,7 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
     params = seepage_params(case)
     freefem.write_params(folder / "params.idp", params, header=f"stage seepage of case {case.name}")
     run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
-                                  override_dirs=[case.folder], progress=progress)
+                                  override_dirs=case.script_dirs, progress=progress)
     raw = read_result_json(folder)
     flow = max(raw["discharge_in"] or 0.0, raw["discharge_out"] or 0.0)
     balance = abs((raw["discharge_in"] or 0.0) - (raw["discharge_out"] or 0.0)) / flow if flow > 0 else 0.0

@@ -125,7 +125,7 @@ def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[s
     freefem.write_params(folder / "params.idp", slope_params(case),
                          header=f"stage slope of case {case.name}")
     run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
-                                  override_dirs=[case.folder], progress=progress)
+                                  override_dirs=case.script_dirs, progress=progress)
     raw = read_result_json(folder)
     t1 = time.monotonic()
     figures = dict(raw)

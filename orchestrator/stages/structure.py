@@ -194,7 +194,7 @@ def _run_one(case: Case, folder: Path, bg: BuildingGeometry, load: ImpactLoad, p
     freefem.write_params(folder / "params.idp", structure_params(case, bg, load),
                          header=f"stage structure of case {case.name}")
     run_info = freefem.run_script(SCRIPT, folder, timeout=case.section("run")["time_limit"],
-                                  override_dirs=[case.folder], progress=progress)
+                                  override_dirs=case.script_dirs, progress=progress)
     return read_result_json(folder), info, run_info, t_mesh
 
 
