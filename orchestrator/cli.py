@@ -9,7 +9,7 @@ from pathlib import Path
 from . import __version__
 from .case import STAGES, CaseError, Problem, load_case
 from .freefem import FreeFemError, FreeFemNotFound
-from . import presets
+from . import plausibility, presets
 from .pipeline import RunFolderError, StageFailed, run_case
 
 CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
@@ -107,6 +107,13 @@ def _cmd_run(args) -> int:
     if case.script_overrides:
         print(f"note: {case.path} runs its own FreeFEM script(s): "
               f"{', '.join(str(p) for p in case.script_overrides)}")
+    costs = plausibility.estimate(case)
+    plausibility.check_fits(case, costs)
+    print("cost estimate:")
+    for line in plausibility.summary_lines(costs):
+        print(line)
+    for text in plausibility.warnings(case):
+        print(f"warning: {text}")
     summary = run_case(case, Path(args.out), stages, make_figures=not args.no_figures,
                        force=args.force)
     run_dir = Path(args.out) / case.name

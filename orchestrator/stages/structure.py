@@ -274,6 +274,12 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
         load_cases=load_cases,
     )
     warnings = []
+    drift = figures.get("drift_ratio")
+    if drift is not None and drift > 0.05:
+        warnings.append(f"the roof moves {100 * drift:.3g} % of the building's height at the "
+                        "demand: far beyond what a small-strain model describes (and beyond any "
+                        "real building's survival); check the materials' young_modulus and "
+                        "yield_stress")
     if not raw.get("all_steps_converged", True):
         warnings.append("some load steps did not converge; see freefem.log")
     if demand and capacity is not None and not raw.get("capacity_reached") and demand >= capacity:

@@ -366,3 +366,21 @@ def test_a_pressure_file_outside_the_case_folder_is_refused_without_its_content(
     with pytest.raises(CaseError) as info:
         load_case(case_file)
     assert "line 2 is not two numbers" in str(info.value) and "root:x" not in str(info.value)
+
+
+def test_a_run_that_cannot_fit_the_memory_is_refused_before_it_starts(tmp_path):
+    proc = slidepm("run", "fictive-building", "--out", str(tmp_path / "runs"),
+                   "--set", "structure.mesh_size=1e-5")
+    assert proc.returncode == 2, proc.stderr
+    assert "structure.mesh_size" in proc.stderr and "GiB" in proc.stderr
+    assert not (tmp_path / "runs" / "fictive-building").exists()
+
+
+def test_absurd_but_valid_settings_are_warned_about():
+    from orchestrator import plausibility
+
+    case = load_case(BUILDING, ["structure.mesh_size=500"])
+    assert any("coarser than the thinnest member" in w for w in plausibility.warnings(case))
+    assert plausibility.warnings(load_case(BUILDING)) == []
+    costs = plausibility.estimate(load_case(BUILDING))
+    assert costs[0].stage == "structure" and 500 < costs[0].triangles < 5000
