@@ -645,6 +645,36 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return keys, value
 
 
+def _apply_override(raw: dict, text: str) -> None:
+    """Set one ``section.key=value`` override in the raw case; a part ``name[k]`` picks entry k
+    of a list of tables (``structure.materials[0].yield_stress=2.5e6``)."""
+    keys, value = parse_override(text)
+    target: Any = raw
+    for depth, part in enumerate(keys):
+        match = re.fullmatch(r"(\w+)\[(\d+)\]", part)
+        last = depth == len(keys) - 1
+        if match:
+            name, index = match.group(1), int(match.group(2))
+            items = target.get(name) if isinstance(target, dict) else None
+            if not isinstance(items, list) or not index < len(items):
+                count = len(items) if isinstance(items, list) else 0
+                raise CaseError([Problem("--set", text, _MISSING,
+                                         f"{name} has {count} entr{'y' if count == 1 else 'ies'}, "
+                                         f"no [{index}]", f"index 0 to {count - 1}" if count
+                                         else f"add a [[...{name}]] block to the case first")])
+            if last:
+                items[index] = value
+                return
+            target = items[index]
+        elif last:
+            target[part] = value
+        else:
+            target = target.setdefault(part, {})
+        if not isinstance(target, dict):
+            raise CaseError([Problem("--set", text, _MISSING, f"{part} is not a section",
+                                     "override a key inside a section")])
+
+
 def toml_value(value: Any) -> str:
     """A Python value (number, bool, string, list, dict) as TOML value text, the inverse of
     what :func:`parse_override` reads."""
@@ -706,18 +736,12 @@ def load_case(path: str | Path, overrides: Sequence[str] = (), allow_scripts: bo
                                  "them out of the case's folder")])
     raw = _read_with_base(path, [])
     for text in overrides:
-        keys, value = parse_override(text)
-        target = raw
-        for k in keys[:-1]:
-            target = target.setdefault(k, {})
-            if not isinstance(target, dict):
-                raise CaseError([Problem("--set", text, _MISSING, f"{k} is not a section",
-                                         "override a key inside a section")])
-        target[keys[-1]] = value
+        _apply_override(raw, text)
     problems: list[Problem] = []
     data = _check_sections(raw, SCHEMA, fname, "", problems)
     if not problems:
         _check_geometry(data, fname, problems)
+    if not problems:
         _check_cross_keys(data, fname, problems)
     if not problems and "structure" in data["case"]["stages"]:
         _check_structure(data, fname, problems)
@@ -732,7 +756,7 @@ def load_case(path: str | Path, overrides: Sequence[str] = (), allow_scripts: bo
 def _read_toml(path: Path) -> dict:
     fname = str(path)
     try:
-        return tomllib.loads(path.read_text(encoding="utf-8"))
+        return tomllib.loads(path.read_text(encoding="utf-8-sig"))
     except tomllib.TOMLDecodeError as exc:
         raise CaseError([Problem(fname, "", _MISSING, f"is not valid TOML: {exc}",
                                  "correct the TOML syntax at the line given")]) from None
@@ -888,6 +912,8 @@ def _check_value(value: Any, spec: Key, fname: str, path: str, problems: list[Pr
             return bad(f"must be a number in {spec.unit}, not text", _unit_hint(value, spec))
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             return bad(f"must be a number in {spec.unit}", f"write a plain number in {spec.unit}")
+        if isinstance(value, int) and abs(value) > 2**53:
+            return bad("is too large a number", f"give a value in {spec.unit} below 1e15")
         if kind == "int" and not (isinstance(value, int) or float(value).is_integer()):
             return bad("must be a whole number", "drop the decimals")
         number = int(value) if kind == "int" else float(value)
@@ -989,7 +1015,11 @@ def _check_polygon(value: Any, bad: Callable[[str, str], Any]) -> Any:
         for p in value
     ):
         return bad("must be a list of [x, y] points in m", "write e.g. [[0, 0], [50, 0], [50, 10], [0, 20]]")
+    if any(isinstance(c, int) and abs(c) > 2**53 for p in value for c in p):
+        return bad("holds a coordinate too large to be a length in m", "give coordinates in m")
     points = [(float(x), float(y)) for x, y in value]
+    if not all(math.isfinite(c) for p in points for c in p):
+        return bad("holds a coordinate that is nan or inf", "give finite coordinates in m")
     if len(points) > 1 and points[0] == points[-1]:
         points = points[:-1]
     if len(points) < 3:
@@ -1136,6 +1166,14 @@ def _check_structure(data: dict, fname: str, problems: list[Problem]) -> None:
                 problems.append(Problem(fname, f"{where}.{key}", _MISSING,
                                         f"is required for model {mat['model']!r}",
                                         f"add {key} = ... ({STRUCT_MATERIAL.keys[key].unit})"))
+    seen_members: dict[str, int] = {}
+    for i, member in enumerate(members):
+        if member["name"] and member["name"] in seen_members:
+            problems.append(Problem(fname, f"structure.members[{i}].name", member["name"],
+                                    f"is used twice (also structure.members["
+                                    f"{seen_members[member['name']]}])",
+                                    "give each member its own name"))
+        seen_members.setdefault(member["name"], i)
     for i, member in enumerate(members):
         if member["material"] not in materials:
             close = difflib.get_close_matches(member["material"], list(materials), n=1)

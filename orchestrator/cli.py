@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import signal
 import sys
 from pathlib import Path
@@ -141,7 +142,14 @@ def _cmd_study(args) -> int:
     case_path = resolve_case_path(case_name)
     case = load_case(case_path, fixed)
     grid = study.parse_vary(vary, case.path, fixed)
-    target = float(args.target.rstrip("%")) / (100.0 if args.target.endswith("%") else 1.0)
+    try:
+        target = float(args.target.rstrip("%")) / (100.0 if args.target.endswith("%") else 1.0)
+    except ValueError:
+        raise CaseError([Problem("slidepm study", "--target", args.target, "is not a number",
+                                 "give a relative error, e.g. --target 3% or --target 0.03")]) from None
+    if not (math.isfinite(target) and target > 0):
+        raise CaseError([Problem("slidepm study", "--target", args.target, "must be > 0",
+                                 "give a relative error, e.g. --target 3%")])
     out = Path(args.out) / f"{case.name}-study"
     try:
         runs = study.run_study(case.path, grid, out, workers=args.workers, fixed=fixed,

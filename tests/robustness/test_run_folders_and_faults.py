@@ -384,3 +384,11 @@ def test_absurd_but_valid_settings_are_warned_about():
     assert plausibility.warnings(load_case(BUILDING)) == []
     costs = plausibility.estimate(load_case(BUILDING))
     assert costs[0].stage == "structure" and 500 < costs[0].triangles < 5000
+
+
+def test_an_override_can_name_an_entry_of_a_list_of_tables():
+    case = load_case(BUILDING, ["structure.materials[0].yield_stress=2.5e6"])
+    assert case.section("structure")["materials"][0]["yield_stress"] == 2.5e6
+    with pytest.raises(CaseError) as info:
+        load_case(BUILDING, ["structure.materials[9].yield_stress=2.5e6"])
+    assert "no [9]" in str(info.value)
