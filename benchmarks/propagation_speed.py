@@ -2,8 +2,8 @@
 
     python benchmarks/propagation_speed.py [--flows demo flume-45] [--t-end T] [--workdir DIR]
 
-Flows: the demo scene's (its triggered mass, ground and shed as tests/data/demo_scene_flow holds
-them, on the shipped uniform 0.18 m mesh at 0.02 s) and cases/flume-45 as shipped. Paths, each
+Flows: the demo scene's (benchmarks/data/demo_flow_params.json: its triggered mass, ground and
+shed, the shipped uniform 0.18 m mesh at 0.02 s) and cases/flume-45 as shipped. Paths, each
 on the same flow:
   old          bubble dropped every step, FreeFEM's `solve` with UMFPACK (the solver before the
                carried bubble)
@@ -40,16 +40,9 @@ PARTS = ("setup", "solve", "state", "move", "boundary_corrections", "remeshing",
 
 
 def demo_flow() -> dict:
-    """The demo scene's flow at its shipped mesh and step (case demo-scene)."""
+    """The demo scene's flow as its stage writes it (benchmarks/data/demo_flow_params.json)."""
     params = default_params()
-    params.update(json.loads((ROOT / "tests" / "data" / "demo_scene_flow" / "params.json").read_text())["params"])
-    case = load_case(ROOT / "cases" / "demo-scene" / "case.toml")
-    prop = case.section("propagation")
-    params.update(propMeshSize=prop["mesh_size"], propWallMeshSize=prop["wall_mesh_size"],
-                  propWallRefineDist=prop["wall_refine_distance"], propDt=prop["time_step"],
-                  propTEnd=prop["end_time"], propAreaPredictor=True, propPinch=True,
-                  propCornerHoldAngle=20.0, propVtkEvery=0, propReleaseSolves=3,
-                  propLinesKernel=1)
+    params.update(json.loads((ROOT / "benchmarks" / "data" / "demo_flow_params.json").read_text())["params"])
     return params
 
 

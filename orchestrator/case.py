@@ -154,6 +154,39 @@ PROP_CALIBRATION = Section(
     },
 )
 
+PROP_ADVANCED = Section(
+    "Numerical settings of the flow solver that rarely need changing; each is a length or a "
+    "ratio relative to the local element size h unless a unit is given "
+    "(docs/propagation-solver.md).",
+    {
+        "snap_tolerance": Key("float", "A free node approaching a line closer than this times h "
+                              "is snapped onto it.", default=0.05, low=0.0, low_open=True,
+                              high=0.5),
+        "penalty": Key("float", "Penalty factor of the nodal line conditions, times "
+                       "(rho/dt + mu/h^2).", default=1.0e6, low=1.0e2, high=1.0e12),
+        "min_quality": Key("float", "Remesh when the worst triangle's quality (1 equilateral, "
+                           "2 area / longest edge^2 / (sqrt(3)/2)) falls below this.",
+                           default=0.3, low=0.0, low_open=True, high=0.9),
+        "max_stretch": Key("float", "Remesh when an edge is longer than this times h.",
+                           default=2.0, low=1.0, low_open=True, high=10.0),
+        "alpha": Key("float", "Alpha shape of a re-triangulation: a new triangle with a "
+                     "circumradius over this times h is not fluid.", default=1.5, low=0.5,
+                     high=10.0),
+        "alpha_keep_inside": Key("bool", "A re-triangulation keeps every triangle inside the old "
+                                 "fluid domain and tests only new ones (false: a pure alpha "
+                                 "shape).", default=True),
+        "merge_tolerance": Key("float", "Nodes closer than this times h are merged at a "
+                               "re-triangulation and at a held corner.", default=0.3, low=0.0,
+                               low_open=True, high=0.9),
+        "corner_hold_angle": Key("float", "With corner_hold: a node on two lines meeting at more "
+                                 "than this angle is held.", unit="deg", default=20.0, low=1.0,
+                                 high=89.0),
+        "release_solves": Key("int", "At most so many re-solves of a step after nodes were "
+                              "released from their lines (0: none; a released node keeps that "
+                              "step's velocity along its line).", default=3, low=0, high=10),
+    },
+)
+
 STRUCT_MATERIAL = Section(
     "A structural material, referred to by name from members.",
     {
@@ -474,7 +507,7 @@ SCHEMA: dict[str, Section] = {
                              default=50, low=0),
         },
         subsections={"lines": PROP_LINE, "bingham": PROP_BINGHAM,
-                     "calibration": PROP_CALIBRATION},
+                     "calibration": PROP_CALIBRATION, "advanced": PROP_ADVANCED},
     ),
     "structure": Section(
         "The building (third model of the paper): members, materials, supports, the impact "

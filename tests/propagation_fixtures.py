@@ -13,15 +13,22 @@ import math
 import time
 from pathlib import Path
 
+from orchestrator.case import PROP_ADVANCED
 from orchestrator.freefem import FreeFemError, run_script, write_params
+from orchestrator.stages.propagation import REMESH_CODES, advanced_params
 
 FRICTIONAL, FRICTIONLESS = 0, 1
 
 
 def default_params() -> dict:
     """Every parameter propagation.edp reads, with test defaults (SI units); the area predictor,
-    pinch closure, corner hold, carried bubble and compiled step as the case defaults set
-    them."""
+    pinch closure, corner hold, carried bubble, compiled step and [propagation.advanced] as the
+    case defaults set them."""
+    advanced = {key: spec.default for key, spec in PROP_ADVANCED.keys.items()}
+    return {**_base_params(), **advanced_params(advanced)}
+
+
+def _base_params() -> dict:
     return {
         "propMassX": [0.0, 1.0, 1.0, 0.0], "propMassY": [0.0, 0.0, 1.0, 1.0],
         "propMeshSize": 0.1, "propWallMeshSize": 0.0, "propWallRefineDist": 0.0,
@@ -32,12 +39,12 @@ def default_params() -> dict:
         "propSteady": False,
         "propLineX0": [], "propLineY0": [], "propLineX1": [], "propLineY1": [],
         "propLineType": [], "propLineWall": [], "propLineSlip": [],
-        "propSolidDepth": 0.05, "propSnapTol": 0.05, "propWallCornerFill": 0.0, "propPenalty": 1.0e6, "propCornerHoldAngle": 20.0,
-        "propRemeshMode": 4, "propMinQual": 0.3, "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3, "propVolumeCorrection": True,
+        "propSolidDepth": 0.05, "propWallCornerFill": 0.0,
+        "propRemeshMode": REMESH_CODES["boundary"], "propVolumeCorrection": True,
         "propCorrMaxTotal": 0.02, "propWallTimeLimit": 0.0, "propAreaPredictor": True, "propPinch": True,
         "propCarryBubble": True,
         "propForceWindow": 0.05, "propFrontDirX": 1.0, "propFrontDirY": 0.0,
-        "propVtkEvery": 0, "propProgressEvery": 50, "propLinesKernel": 1, "propStokesKernel": 1, "propReleaseSolves": 3,
+        "propVtkEvery": 0, "propProgressEvery": 50, "propLinesKernel": 1, "propStokesKernel": 1,
     }
 
 

@@ -53,6 +53,21 @@ def viscosity(case: Case, mass: list) -> tuple[float, dict]:
                                       "mean_pressure": cal.mean_pressure}
 
 
+def advanced_params(advanced: dict, corner_hold: bool = True) -> dict:
+    """The solver parameters of [propagation.advanced] (and corner_hold)."""
+    return {
+        "propSnapTol": float(advanced["snap_tolerance"]),
+        "propPenalty": float(advanced["penalty"]),
+        "propMinQual": float(advanced["min_quality"]),
+        "propMaxStretch": float(advanced["max_stretch"]),
+        "propAlpha": float(advanced["alpha"]),
+        "propAlphaMode": 1 if advanced["alpha_keep_inside"] else 0,
+        "propMergeTol": float(advanced["merge_tolerance"]),
+        "propCornerHoldAngle": float(advanced["corner_hold_angle"]) if corner_hold else 90.0,
+        "propReleaseSolves": int(advanced["release_solves"]),
+    }
+
+
 def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: float) -> dict:
     """The parameters propagation.edp reads; ``mu`` is the (solid) phase's viscosity [Pa s]."""
     prop = case.section("propagation")
@@ -70,14 +85,10 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         "propSurfaceTension": float(prop["surface_tension"]),
         "propDt": float(prop["time_step"]), "propTEnd": float(prop["end_time"]),
         "propMaxSteps": 1000000, "propMoveFraction": float(prop["move_fraction"]),
-        "propReleaseSolves": 3,
         "propSteady": False,
-        "propSolidDepth": float(prop["solid_depth"]), "propSnapTol": 0.05,
+        "propSolidDepth": float(prop["solid_depth"]),
         "propWallCornerFill": float(prop["wall_corner_fill"]),
-        "propPenalty": 1.0e6,
-        "propCornerHoldAngle": 20.0 if prop["corner_hold"] else 90.0,  # deg; 90: none held
-        "propRemeshMode": REMESH_CODES[prop["remesh"]], "propMinQual": 0.3,
-        "propMaxStretch": 2.0, "propAlpha": 1.5, "propAlphaMode": 1, "propMergeTol": 0.3,
+        "propRemeshMode": REMESH_CODES[prop["remesh"]],
         "propVolumeCorrection": bool(prop["volume_correction"]),
         "propAreaPredictor": bool(prop["area_predictor"]),
         "propCarryBubble": bool(prop["carry_bubble"]),
@@ -96,6 +107,7 @@ def propagation_params(case: Case, mass: list, lines: list[BoundaryLine], mu: fl
         # its FreeFEM definition, the same step to round-off, slower
         "propStokesKernel": 1,
     }
+    params.update(advanced_params(prop["advanced"], prop["corner_hold"]))
     params.update(line_params(lines))
     return params
 
