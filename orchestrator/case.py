@@ -605,7 +605,7 @@ class Problem:
 
 
 def _short(value: Any) -> str | None:
-    if value is _MISSING:
+    if value is _MISSING or value is None:
         return None
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."

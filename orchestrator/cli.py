@@ -13,7 +13,7 @@ from .freefem import FreeFemError, FreeFemNotFound
 from . import plausibility, presets
 from .pipeline import RunFolderError, StageFailed, run_case
 
-CASES_DIR = Path(__file__).resolve().parent.parent / "cases"
+from .resources import CASES_DIR, TEMPLATES_DIR
 
 EXIT_CASE_ERROR, EXIT_STAGE_FAILED, EXIT_NO_FREEFEM, EXIT_INTERRUPTED = 2, 3, 4, 130
 
@@ -39,7 +39,7 @@ def shipped_cases() -> dict[str, Path]:
 def resolve_case_path(text: str) -> Path:
     """A path to a case file or folder, or the name of a shipped case."""
     path = Path(text)
-    if path.exists():
+    if path.is_file() or (path / "case.toml").is_file():
         return path
     shipped = shipped_cases()
     if text in shipped:
@@ -66,7 +66,7 @@ VERDICT = (
     ("propagation", "arrival_time", "arrival at the building", 1.0, "s", 3),
     ("propagation", "peak_impact_force_windowed", "peak impact force (windowed)", 1e-3, "kN/m", 3),
     ("structure", "peak_force_per_width", "demand (governing load)", 1e-3, "kN/m", 3),
-    ("structure", "structural_yield_force", "structural yield force", 1e-3, "kN", 3),
+    ("structure", "structural_yield_per_width", "structural yield force", 1e-3, "kN/m", 3),
     ("structure", "capacity_per_width", "capacity", 1e-3, "kN/m", 3),
     ("structure", "capacity_demand_ratio", "capacity / demand", 1.0, "-", 3),
 )
@@ -81,8 +81,11 @@ def verdict_lines(summary: dict) -> list[str]:
     if st.get("damage_class") is not None:
         lines.append(f"verdict: damage class {st['damage_class']} ({st.get('damage_state', '')})"
                      + (f", governed by the {st['governing_load']} load" if st.get("governing_load") else ""))
+    if st.get("structural_yield_force") is not None:
+        st = {**st, "structural_yield_per_width": st["structural_yield_force"] / (st.get("loaded_width") or 1.0)}
     for stage, key, label, scale, unit, digits in VERDICT:
-        value = stages.get(stage, {}).get("figures", {}).get(key)
+        figures = st if stage == "structure" else stages.get(stage, {}).get("figures", {})
+        value = figures.get(key)
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             lines.append(f"  {label}: {value * scale:.{digits}g} {unit}")
     for stage, entry in stages.items():
@@ -128,7 +131,8 @@ def _cmd_run(args) -> int:
 
 
 def _cmd_study(args) -> int:
-    from . import figures, study
+    from . import figures
+    from . import studies as study
 
     vary, fixed, case_name = list(args.vary or []), list(args.set or []), args.case
     if args.preset:
@@ -180,7 +184,7 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_report(args) -> int:
-    from . import report
+    from . import reporting as report
 
     try:
         run_dir = report.find_run_dir(args.run_dir)
@@ -192,6 +196,22 @@ def _cmd_report(args) -> int:
     missing = sum(p.data_uri is None and p.listed for p in pictures)
     print(f"report: {path} ({embedded} figures embedded"
           + (f", {missing} missing from the run folder" if missing else "") + ")")
+    return 0
+
+
+def _cmd_init(args) -> int:
+    """A new case folder with the commented template case to start from."""
+    import shutil
+
+    folder = Path(args.folder)
+    target = folder / "case.toml"
+    if target.exists():
+        raise CaseError([Problem(str(target), "", None, "exists already",
+                                 "give a new folder, or edit that case")])
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(TEMPLATES_DIR / "case.toml", target)
+    print(f"{target}: the template case, every key commented; edit it, then "
+          f"`slidepm validate {folder}` and `slidepm run {folder}`")
     return 0
 
 
@@ -275,6 +295,11 @@ def build_parser() -> argparse.ArgumentParser:
                           "(default: RUN_DIR/report.html)")
     p_report.set_defaults(func=_cmd_report)
 
+    p_init = sub.add_parser("init", help="start a new case from the template",
+                            description="Write FOLDER/case.toml, the commented template case.")
+    p_init.add_argument("folder", metavar="FOLDER")
+    p_init.set_defaults(func=_cmd_init)
+
     p_list = sub.add_parser("list", help="list the shipped cases", description="List cases/.")
     p_list.set_defaults(func=_cmd_list)
     return parser
@@ -305,6 +330,9 @@ def main(argv: list[str] | None = None) -> int:
     except FreeFemError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_STAGE_FAILED
+    except BrokenPipeError:  # `slidepm list | head`: the reader went away
+        sys.stderr.close()
+        return 0
     except KeyboardInterrupt as exc:
         name = getattr(exc, "signal_name", "SIGINT")
         print(f"interrupted ({name}): the FreeFEM run was stopped; finished stages are kept in "

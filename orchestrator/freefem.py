@@ -23,12 +23,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Mapping, Sequence
 
-PACKAGE_ROOT = Path(__file__).resolve().parent.parent
-SCRIPTS_DIR = PACKAGE_ROOT / "freefem_scripts"
+from .resources import SCRIPTS_DIR, plugin_build_dir
+
 LIB_DIR = SCRIPTS_DIR / "lib"
-#: Our compiled FreeFEM plugins: their C++ sources, and build/ where ff-c++ puts the .so files.
+#: Our compiled FreeFEM plugins: their C++ sources, and where ff-c++ puts the .so files.
 PLUGIN_DIR = SCRIPTS_DIR / "plugins"
-PLUGIN_BUILD_DIR = PLUGIN_DIR / "build"
+PLUGIN_BUILD_DIR = plugin_build_dir()
 
 #: Where Debian and Ubuntu put FreeFEM's plugins and its ``.idp`` library; their
 #: ``/etc/freefem++.pref`` points elsewhere, so we set the paths ourselves.

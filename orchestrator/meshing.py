@@ -8,6 +8,7 @@ FreeFEM's ``gmshload`` reads.
 from __future__ import annotations
 
 import signal
+import threading
 
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -188,6 +189,8 @@ def _restore_signal_handlers() -> None:
     """gmsh installs its own C-level handlers of SIGINT, SIGTERM and friends, which end the
     process without Python knowing: register Python's own again, so that slidepm's (stop the
     FreeFEM child, record the stage as interrupted) keep working after a mesh was made."""
+    if threading.current_thread() is not threading.main_thread():
+        return  # a worker thread (a Dask worker) neither can nor needs to: its process handles them
     for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
         handler = signal.getsignal(signum)
         if handler is not None:

@@ -8,7 +8,8 @@ import sys
 
 import pytest
 
-from orchestrator import presets, study
+from orchestrator import presets
+from orchestrator import studies as study
 from orchestrator.case import CaseError, load_case
 
 from conftest import CASES

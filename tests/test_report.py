@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator import report
+from orchestrator import reporting as report
 
 HOSTILE_TITLE = '<script>alert("title")</script> & co'
 HOSTILE_WARNING = "<img src=x onerror=alert(1)> mesh too coarse"

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from orchestrator import study
+from orchestrator import studies as study
 
 
 def test_richardson_recovers_value_and_order_of_a_power_law():
