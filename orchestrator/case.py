@@ -727,6 +727,41 @@ def toml_value(value: Any) -> str:
     raise TypeError(f"no TOML text for {value!r}")
 
 
+def case_toml(data: dict[str, Any], header: str = "") -> str:
+    """A case's data (validated, defaults filled) as a TOML case file that loads back to the
+    same data: the resolved case a run folder keeps (absent optional keys are left out)."""
+    lines = [f"# {line}" for line in header.splitlines()]
+
+    def is_tables(value: Any) -> bool:
+        return isinstance(value, list) and bool(value) and all(isinstance(v, dict) for v in value)
+
+    def scalars(table: dict) -> None:
+        for key, value in table.items():
+            if value is None or isinstance(value, dict) or is_tables(value):
+                continue
+            lines.append(f"{_toml_key(key)} = {toml_value(value)}")
+
+    def section(name: str, table: dict) -> None:
+        lines.append("")
+        lines.append(f"[{name}]")
+        scalars(table)
+        for key, value in table.items():
+            if isinstance(value, dict):
+                section(f"{name}.{_toml_key(key)}", value)
+            elif is_tables(value):
+                for item in value:
+                    lines.append("")
+                    lines.append(f"[[{name}.{_toml_key(key)}]]")
+                    scalars(item)
+                    for sub, inner in item.items():
+                        if isinstance(inner, dict):
+                            section(f"{name}.{_toml_key(key)}.{_toml_key(sub)}", inner)
+
+    for name, table in data.items():
+        section(_toml_key(name), table)
+    return "\n".join(lines) + "\n"
+
+
 def _toml_key(key: str) -> str:
     return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else toml_value(str(key))
 

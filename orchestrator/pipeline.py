@@ -12,12 +12,15 @@ building, say) is copied from there and reused the same way.
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 import datetime as _dt
 import fcntl
 import hashlib
 import json
+import math
 import os
+import re
 import shutil
 import time
 from pathlib import Path
@@ -26,7 +29,7 @@ from typing import Callable, Sequence
 from shapely.geometry import LineString
 
 from . import __version__, coupling, figures, geometry
-from .case import Case, slope_outline
+from .case import Case, case_toml, slope_outline
 from .freefem import (FreeFemError, FreeFemNotFound, included_library, loaded_plugins,
                       resolve_script)
 from .stages import propagation, seepage, slope, structure
@@ -190,6 +193,46 @@ def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = 
     return {}
 
 
+def _write_resolved_case(case: Case, path: Path) -> None:
+    """The case as the run uses it (extends and overrides applied, every default filled): it
+    loads back to the same data, so a run folder says exactly what was computed."""
+    data = copy.deepcopy(case.data)
+    load = data.get("structure", {}).get("load", {})
+    if load.get("pressure_height") is not None:
+        load.pop("pressure_file", None)  # read into the table already
+    header = (f"The case of this run: {case.path}, with its extends and --set overrides "
+              f"({'; '.join(case.overrides) or 'none'}) applied and every default filled in;\n"
+              f"slidepm {__version__}. `slidepm run` this file to repeat the run.")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(case_toml(data, header))
+    os.replace(tmp, path)
+
+
+def _progress_reporter(stage: str, case: Case, echo):
+    """The progress callback of a stage: a time-stepping flow reports its simulated time against
+    the end time, with the elapsed time and an estimate of the rest; the other stages their
+    step count and what the script says."""
+    start = time.monotonic()
+    end_time = float(case.section("propagation")["end_time"]) if stage == "propagation" else None
+
+    def progress(done: int, total: int, text: str) -> None:
+        elapsed = time.monotonic() - start
+        if end_time:
+            simulated = _TIME.search(text)
+            if simulated:
+                t = float(simulated.group(1))
+                left = elapsed * (end_time - t) / t if t > 0 else float("nan")
+                rest = f", about {left:.0f} s left" if math.isfinite(left) and t < end_time else ""
+                echo(f"[{stage}] t = {t:.3g} of {end_time:g} s, {elapsed:.0f} s elapsed{rest}")
+                return
+        echo(f"[{stage}] {done}/{total} {text}")
+
+    return progress
+
+
+_TIME = re.compile(r"\bt=([-+0-9.eE]+)")
+
+
 def _jsonable(value):
     if dataclasses.is_dataclass(value):
         return dataclasses.asdict(value)
@@ -292,6 +335,7 @@ def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], ec
     summary["stages"] = {k: v for k, v in previous_stages.items() if k not in stages}
 
     summary["script_overrides"] = [str(p) for p in case.script_overrides] if case.allow_scripts else []
+    _write_resolved_case(case, run_dir / "case.resolved.toml")
 
     def save() -> None:
         summary["updated"] = _now()
@@ -341,8 +385,7 @@ def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], ec
             continue
         echo(f"[{stage}] running in {folder}")
 
-        def progress(done: int, total: int, text: str, _stage=stage) -> None:
-            echo(f"[{_stage}] {done}/{total} {text}")
+        progress = _progress_reporter(stage, case, echo)
 
         try:
             result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress,

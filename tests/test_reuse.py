@@ -221,3 +221,18 @@ def test_a_stage_cut_by_the_wall_clock_limit_is_not_reused(tmp_path):
     assert pipeline._reusable(entry, "f")
     entry["figures"]["checks"]["completed"] = False
     assert not pipeline._reusable(entry, "f")
+
+
+def test_the_run_folder_keeps_the_resolved_case_which_loads_back(tmp_path, fake_chain):
+    """case.resolved.toml: extends and overrides applied, every default filled; loading it gives
+    the data the run used."""
+    path = _copy_case(tmp_path, "fictive-building")
+    out = tmp_path / "runs"
+    case = load_case(path, ["structure.mesh_size=0.3"])
+    pipeline.run_case(case, out, echo=lambda _: None, make_figures=False)
+    resolved = out / "fictive-building" / "case.resolved.toml"
+    assert "structure.mesh_size=0.3" in resolved.read_text()
+    copy = tmp_path / "again" / "case.toml"
+    copy.parent.mkdir()
+    copy.write_text(resolved.read_text())
+    assert load_case(copy).data == case.data
