@@ -13,7 +13,7 @@ import math
 import re
 import tomllib
 import unicodedata
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
@@ -293,7 +293,8 @@ SCHEMA: dict[str, Section] = {
             "extends": Key("str", "Path (relative to this file) of a case this one starts from, "
                            "or a list of paths merged in order: their sections are taken, then "
                            "this file's keys replace theirs (a list of tables such as "
-                           "[[structure.materials]] is replaced whole).", optional=True),
+                           "[[structure.materials]] is replaced whole). `--set case.extends=...` replaces it for "
+                           "one run.", optional=True),
         },
     ),
     "slope": Section(
@@ -802,9 +803,18 @@ def load_case(path: str | Path, overrides: Sequence[str] = (), allow_scripts: bo
                                  f"script can run any command)",
                                  "read them, then run with --allow-scripts to use them, or move "
                                  "them out of the case's folder")])
-    raw = _read_with_base(path, [])
+    extends_set = [text for text in overrides if parse_override(text)[0] == ["case", "extends"]]
+    origins: dict[str, str] = {}
+    raw = _read_with_base(path, [], origins,
+                          parse_override(extends_set[-1])[1] if extends_set else _MISSING)
+    if not raw and not overrides:
+        raise CaseError([Problem(fname, "", _MISSING, "is empty",
+                                 "write a case in it: `slidepm init FOLDER` makes one to start "
+                                 "from, `slidepm list` names the shipped ones")])
     for text in overrides:
-        _apply_override(raw, text)
+        if text not in extends_set:
+            _apply_override(raw, text)
+            origins[".".join(parse_override(text)[0])] = fname
     problems: list[Problem] = []
     data = _check_sections(raw, SCHEMA, fname, "", problems)
     if not problems:
@@ -816,7 +826,7 @@ def load_case(path: str | Path, overrides: Sequence[str] = (), allow_scripts: bo
     if not problems and "propagation" in data["case"]["stages"]:
         _check_propagation(data, fname, problems)
     if problems:
-        raise CaseError(problems)
+        raise CaseError([_blame_origin(p, origins) for p in problems])
     return Case(path, _safe_name(path.stem if path.stem != "case" else path.parent.name), data,
                 list(overrides), allow_scripts)
 
@@ -859,33 +869,62 @@ def _anchor_paths(raw: dict, path: Path) -> None:
     load["pressure_file"] = str(target)
 
 
-def _read_with_base(path: Path, chain: list[Path]) -> dict:
-    """The case's TOML, on top of the case it extends (case.extends), recursively."""
+def _read_with_base(path: Path, chain: list[Path], origins: dict[str, str],
+                    extends: Any = _MISSING) -> dict:
+    """The case's TOML, on top of the case it extends (case.extends, or ``extends`` given on the
+    command line), recursively. ``origins`` gets, for every key, the file that set it last."""
     raw = _read_toml(path)
     _anchor_paths(raw, path)
-    extends = raw.get("case", {}).get("extends") if isinstance(raw.get("case"), dict) else None
-    if extends is None:
-        return raw
-    names = [extends] if isinstance(extends, str) else extends
-    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        raise CaseError([Problem(str(path), "case.extends", extends, "must be a path in quotes "
-                                 "or a list of them", 'write e.g. extends = "../base/case.toml"')])
+    if extends is _MISSING:
+        extends = raw.get("case", {}).get("extends") if isinstance(raw.get("case"), dict) else None
     merged: dict = {}
-    for name in names:
-        base_path = (path.parent / name).resolve()
-        if base_path.is_dir():
-            base_path = base_path / "case.toml"
-        if not base_path.is_file():
-            raise CaseError([Problem(str(path), "case.extends", name, "names no case file",
-                                     "give the path of the base case relative to this file")])
-        if base_path in chain or base_path == path.resolve():
-            raise CaseError([Problem(str(path), "case.extends", name, "extends itself in a loop",
-                                     "break the chain of extends")])
-        merged = _merge(merged, _read_with_base(base_path, chain + [path.resolve()]))
-    raw["case"] = {k: v for k, v in raw["case"].items() if k != "extends"}
+    if extends is not None:
+        names = [extends] if isinstance(extends, str) else extends
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise CaseError([Problem(str(path), "case.extends", extends, "must be a path in quotes "
+                                     "or a list of them", 'write e.g. extends = "../base/case.toml"')])
+        for name in names:
+            base_path = (path.parent / name).resolve()
+            if base_path.is_dir():
+                base_path = base_path / "case.toml"
+            if not base_path.is_file():
+                raise CaseError([Problem(str(path), "case.extends", name, "names no case file",
+                                         "give the path of the base case relative to this file")])
+            if base_path in chain or base_path == path.resolve():
+                raise CaseError([Problem(str(path), "case.extends", name, "extends itself in a loop",
+                                         "break the chain of extends")])
+            merged = _merge(merged, _read_with_base(base_path, chain + [path.resolve()], origins))
+    if isinstance(raw.get("case"), dict):
+        raw["case"] = {k: v for k, v in raw["case"].items() if k != "extends"}
+    _record_origins(raw, str(path), "", origins)
     merged = _merge(merged, raw)
-    merged["case"].pop("extends", None)
+    if isinstance(merged.get("case"), dict):
+        merged["case"].pop("extends", None)
     return merged
+
+
+def _record_origins(raw: dict, fname: str, prefix: str, origins: dict[str, str]) -> None:
+    """Note ``fname`` as the origin of every key of ``raw`` (tables recursively; a list counts
+    as one value, as the merge replaces it whole)."""
+    for key, value in raw.items():
+        where = prefix + str(key)
+        for known in [k for k in origins if k.startswith(where + ".") or k.startswith(where + "[")]:
+            if not isinstance(value, dict):
+                del origins[known]
+        origins[where] = fname
+        if isinstance(value, dict):
+            _record_origins(value, fname, where + ".", origins)
+
+
+def _blame_origin(problem: Problem, origins: dict[str, str]) -> Problem:
+    """The problem named after the file that set its key (a base case's own key is the base's
+    fault, not the extending case's)."""
+    key = problem.key
+    while key:
+        if key in origins:
+            return replace(problem, file=origins[key])
+        key = re.sub(r"(\[\d+\]|\.[^.\[]*)$", "", key) if re.search(r"[.\[]", key) else ""
+    return problem
 
 
 def _safe_name(text: str) -> str:
@@ -1234,6 +1273,12 @@ def _check_structure(data: dict, fname: str, problems: list[Problem]) -> None:
                 problems.append(Problem(fname, f"{where}.{key}", _MISSING,
                                         f"is required for model {mat['model']!r}",
                                         f"add {key} = ... ({STRUCT_MATERIAL.keys[key].unit})"))
+        if mat["model"] == "drucker_prager" and mat.get("cohesion") == 0.0:
+            problems.append(Problem(fname, f"{where}.cohesion", 0.0,
+                                    "must be > 0 Pa for model 'drucker_prager': a cohesionless "
+                                    "member has no tensile or unconfined strength to carry a load",
+                                    "give the material's cohesion in Pa (masonry, concrete: about "
+                                    "0.1-5e6 Pa)"))
     seen_members: dict[str, int] = {}
     for i, member in enumerate(members):
         if member["name"] and member["name"] in seen_members:

@@ -13,6 +13,7 @@ import hashlib
 import math
 import os
 import re
+import shlex
 import shutil
 import signal
 import subprocess
@@ -341,7 +342,8 @@ def _write_rerun(workdir: Path, script_name: str, executable: str) -> None:
         "#!/bin/sh\n"
         "# Re-runs this stage by hand, exactly as slidepm ran it.\n"
         'cd "$(dirname "$0")"\n'
-        f"FF_LOADPATH='{load}' FF_INCLUDEPATH='{include}' {executable} -nw -v 0 {script_name}\n"
+        f"FF_LOADPATH={shlex.quote(load)} FF_INCLUDEPATH={shlex.quote(include)} "
+        f"{shlex.quote(executable)} -nw -v 0 {shlex.quote(script_name)}\n"
     )
     path = workdir / "rerun.sh"
     path.write_text(text)

@@ -259,6 +259,17 @@ def read_case_files(path: Path) -> list[tuple[Path, str, dict]]:
     return out
 
 
+def _read_resolved_case(run_dir: Path) -> list[tuple[Path, str, dict]]:
+    """The run folder's case.resolved.toml as a one-entry case-file list (empty when absent or
+    unreadable: the case files are used then)."""
+    path = Path(run_dir) / "case.resolved.toml"
+    try:
+        text = path.read_text(encoding="utf-8")
+        return [(path, text, tomllib.loads(text))]
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+        return []
+
+
 def case_value(case_files: list[tuple[Path, str, dict]], key: str, default: Any = None) -> Any:
     """``[case] key`` from the case file, or from the first case it extends that has it."""
     for _, _, data in case_files:
@@ -720,14 +731,16 @@ def render_report(run_dir: Path, output: Path | None = None) -> tuple[str, list[
             notes.append(f"{p} was changed after this run started: its text below may differ "
                          "from what ran")
 
-    listed = case_value(case_files, "stages", []) or []
+    # the run's own case (extends and --set applied) names it; the case files show its text
+    resolved = _read_resolved_case(run_dir)
+    listed = case_value(resolved + case_files, "stages", []) or []
     order = [s for s in STAGES if s in stages or s in listed]
     order += [s for s in stages if s not in order]
     entries = {s: stages.get(s) or {"status": "not run"} for s in order}
 
     name = summary.get("case", run_dir.name)
-    title = case_value(case_files, "title") or name
-    description = case_value(case_files, "description") or ""
+    title = case_value(resolved + case_files, "title") or name
+    description = case_value(resolved + case_files, "description") or ""
     finished = summary.get("finished")
     end = _parse_time(finished or summary.get("updated"))
     duration = (f" ({format_number((end - started).total_seconds(), 3)} s)"

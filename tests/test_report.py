@@ -228,6 +228,13 @@ def test_extended_case_files_are_shown(tmp_path, full_run):
     assert str(base) in page and "extended by the case above" in page
 
 
+def test_the_heading_is_the_title_the_run_had(tmp_path, full_run):
+    """--set case.title: the run folder's case.resolved.toml names the page, not the file."""
+    (full_run / "case.resolved.toml").write_text('[case]\ntitle = "Set on the command line"\n')
+    page, _ = report.render_report(full_run)
+    assert "<h1>Set on the command line</h1>" in page
+
+
 @pytest.mark.parametrize("value, text", [
     (246.0992, "246.1"), (3.773e-5, "3.773 × 10<sup>−5</sup>"), (True, "yes"), (29, "29"),
     (-0.5, "−0.5"), (1.5e6, "1.5 × 10<sup>6</sup>"), (0.0, "0")])

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import json
 import math
+import shlex
 
 import pytest
 
@@ -78,3 +79,12 @@ def test_environment_fixes_debian_paths():
     env = ff.freefem_environment()
     assert "/usr/lib/freefem++" in env["FF_LOADPATH"].split(";")
     assert str(ff.LIB_DIR) in env["FF_INCLUDEPATH"].split(";")
+
+
+def test_rerun_sh_quotes_the_freefem_path(tmp_path):
+    """A FreeFem++ installed under a path with a space or a quote still reruns by hand."""
+    ff._write_rerun(tmp_path, "slope.edp", "/opt/Free Fem's/FreeFem++")
+    command = (tmp_path / "rerun.sh").read_text().splitlines()[-1]
+    words = shlex.split(command)
+    assert words[2:] == ["/opt/Free Fem's/FreeFem++", "-nw", "-v", "0", "slope.edp"]
+    assert words[0].startswith("FF_LOADPATH=lib;")

@@ -18,7 +18,8 @@ DEMO = (CASES / "demo" / "case.toml").read_text()
 #: (name, case text (or None: the building), overrides, words the message must hold)
 CASES_BAD = [
     ("not TOML", "[case\nstages = [", [], "not valid TOML"),
-    ("empty file", "", [], "case"),
+    ("empty file", "", [], "is empty"),
+    ("comments only", "# nothing yet\n", [], "is empty"),
     ("unknown section", BUILDING + "\n[strcture]\nmesh_size = 1\n", [], "strcture"),
     ("unknown stage", BUILDING.replace('stages = ["structure"]', 'stages = ["structur"]'), [], "structur"),
     ("stages not a list", BUILDING.replace('stages = ["structure"]', 'stages = "structure"'), [], "stages"),
@@ -84,6 +85,8 @@ CASES_BAD = [
     ("flume: unknown remesh", FLUME.replace("move_fraction = 0.15", 'move_fraction = 0.15\nremesh = "always"'), [], "remesh"),
     ("slope without layers", '[case]\nstages = ["seepage", "slope"]\n[slope]\nmesh_size = 1.0\n', [], "layers"),
     ("demo: unknown slope key", DEMO.replace("[slope]", "[slope]\nmesh_siz = 1.0", 1), [], "mesh_siz"),
+    ("cohesionless Drucker-Prager member", BUILDING.replace('model = "von_mises"', 'model = "drucker_prager"\ncohesion = 0.0\nfriction_angle = 30.0'),
+     [], "must be > 0 Pa for model 'drucker_prager'"),
     ("demo: negative table depth", DEMO + "\n", ["seepage.table_depth=-1"], "table_depth"),
 ]
 CASES_BAD += [

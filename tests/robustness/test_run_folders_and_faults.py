@@ -349,6 +349,28 @@ def test_a_base_case_reads_its_own_pressure_file(tmp_path):
     load = load_case(child).section("structure")["load"]
     assert load["pressure"] == [1000.0, 0.0]
 
+def test_a_bad_key_in_a_base_case_is_blamed_on_the_base(tmp_path):
+    base = building_copy(tmp_path, "base")
+    base.write_text(base.read_text().replace("mesh_size = 0.1 ", "mesh_size = -1.0", 1))
+    child = tmp_path / "child" / "case.toml"
+    child.parent.mkdir()
+    child.write_text('[case]\nextends = "../base/case.toml"\n[structure.load]\npeak_force = -2.0\n')
+    with pytest.raises(CaseError) as info:
+        load_case(child)
+    by_key = {p.key: p.file for p in info.value.problems}
+    assert by_key["structure.mesh_size"] == str(base)
+    assert by_key["structure.load.peak_force"] == str(child)
+
+
+def test_set_case_extends_is_honoured(tmp_path):
+    base = building_copy(tmp_path, "base")
+    child = tmp_path / "child" / "case.toml"
+    child.parent.mkdir()
+    child.write_text('[case]\ntitle = "Child"\nstages = ["structure"]\n')
+    case = load_case(child, ['case.extends="../base/case.toml"'])
+    assert case.section("case")["title"] == "Child"
+    assert case.section("structure")["load"]["pressure"][0] == 80.0e3   # from the base
+
 
 def test_a_pressure_file_outside_the_case_folder_is_refused_without_its_content(tmp_path):
     case_file = building_copy(tmp_path)
