@@ -177,8 +177,8 @@ def _cmd_study(args) -> int:
               + (" and gives the finest run's damage class" if unsettled else "")
               + ": refine further")
     else:
-        print(f"recommended (cheapest within {100 * target:g} %): run {best.index:03d} "
-              f"{best.settings}, {best.wall_time:.1f} s")
+        print(f"recommended (cheapest within {100 * target:g} %): run {best.index:03d} ("
+              f"{best.settings}, {study.cost(best):.1f} s of CPU)")
     print(f"results: {csv_path}, {json_path}, {picture}")
     return 0 if all(r.status == "done" for r in runs) else EXIT_STAGE_FAILED
 

@@ -322,11 +322,16 @@ def stage_figures(case: Case, result: StageResult) -> dict[str, str]:
     return out
 
 
+def _run_cost(run) -> float:
+    """A study run's cost [s]: its CPU time, else its wall time (studies.cost)."""
+    return run.cpu_time if getattr(run, "cpu_time", 0.0) > 0 else run.wall_time
+
+
 def plot_study(out: Path, runs, errors: dict, best=None) -> Path:
-    """Error against wall time for every run and figure, with the Pareto front: ``study.png``."""
+    """Error against CPU time for every run and figure, with the Pareto front: ``study.png``."""
     fig, ax = plt.subplots(figsize=(7, 4.5))
     for k, (name, e) in enumerate(sorted(errors.items())):
-        pts = sorted((r.wall_time, max(e["errors"][r.index], 1e-8)) for r in runs
+        pts = sorted((_run_cost(r), max(e["errors"][r.index], 1e-8)) for r in runs
                      if r.index in e["errors"])
         ax.scatter([p[0] for p in pts], [100 * p[1] for p in pts], color=f"C{k}", label=name)
         front, best_err = [], math.inf
@@ -337,11 +342,11 @@ def plot_study(out: Path, runs, errors: dict, best=None) -> Path:
         ax.step([p[0] for p in front], [100 * p[1] for p in front], where="post", color=f"C{k}",
                 alpha=0.6)
     if best is not None:
-        ax.axvline(best.wall_time, color="k", ls=":", label=f"recommended: run {best.index:03d}")
+        ax.axvline(_run_cost(best), color="k", ls=":", label=f"recommended: run {best.index:03d}")
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("wall time [s]")
-    ax.set_ylabel("estimated error [%]")
+    ax.set_xlabel("CPU time of the run [s]")
+    ax.set_ylabel("estimated error [%] (the reference run has none)")
     ax.set_title("speed against accuracy (Pareto front per figure)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)

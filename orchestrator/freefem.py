@@ -202,6 +202,45 @@ class RunInfo:
     log_path: Path
     elapsed: float  # wall time, s
     returncode: int
+    cpu_time: float = 0.0        # s, user + system CPU of the FreeFem++ process
+    peak_memory_mb: float = 0.0  # MiB, its largest resident set
+
+
+#: (CPU s, peak MiB) of every FreeFem++ run this process made, in order (see usage_since)
+_USAGE: list[tuple[float, float]] = []
+
+
+def usage_mark() -> int:
+    """A mark for :func:`usage_since`: the FreeFem++ runs made so far in this process."""
+    return len(_USAGE)
+
+
+def usage_since(mark: int) -> dict[str, float]:
+    """CPU time [s] summed and peak resident memory [MiB] (the largest) of the FreeFem++ runs
+    made in this process since ``mark``: the cost of one stage, measured per child process, so
+    neither other runs on the machine nor earlier runs of a worker enter it."""
+    runs = _USAGE[mark:]
+    return {"freefem_cpu_s": sum(c for c, _ in runs),
+            "freefem_peak_memory_mb": max((m for _, m in runs), default=0.0),
+            "freefem_runs": len(runs)}
+
+
+def _wait_with_usage(proc: subprocess.Popen, timeout: float) -> tuple[float, float]:
+    """Wait for ``proc`` (at most ``timeout`` s, then TimeoutExpired) and note its CPU time and
+    peak memory from the kernel's accounting of that one child (os.wait4)."""
+    deadline = time.monotonic() + timeout
+    pause = 0.005
+    while True:
+        pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+        if pid == proc.pid:
+            proc.returncode = os.waitstatus_to_exitcode(status)
+            cost = (usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0)
+            _USAGE.append(cost)
+            return cost
+        if time.monotonic() > deadline:
+            raise subprocess.TimeoutExpired(proc.args, timeout)
+        time.sleep(pause)
+        pause = min(0.1, 2 * pause)
 
 
 _ERROR_PATTERNS = [
@@ -410,8 +449,9 @@ def run_script(
         reader = threading.Thread(target=pump, daemon=True)
         reader.start()
         timed_out = False
+        cost = (0.0, 0.0)
         try:
-            proc.wait(timeout=timeout)
+            cost = _wait_with_usage(proc, timeout)
         except subprocess.TimeoutExpired:
             timed_out = True
             os.killpg(proc.pid, signal.SIGKILL)
@@ -439,4 +479,4 @@ def run_script(
         text = log_path.read_text(errors="replace")
         cls = _ERRORS_BY_CODE.get(proc.returncode, FreeFemError)
         raise cls(target, proc.returncode, extract_error_line(text), log_path)
-    return RunInfo(target, source, workdir, log_path, elapsed, proc.returncode)
+    return RunInfo(target, source, workdir, log_path, elapsed, proc.returncode, *cost)

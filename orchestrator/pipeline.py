@@ -21,6 +21,7 @@ import json
 import math
 import os
 import re
+import resource
 import shutil
 import time
 from pathlib import Path
@@ -28,7 +29,7 @@ from typing import Callable, Sequence
 
 from shapely.geometry import LineString
 
-from . import __version__, coupling, figures, geometry
+from . import __version__, coupling, figures, freefem, geometry
 from .case import Case, case_toml, slope_outline
 from .freefem import (FreeFemError, FreeFemNotFound, included_library, loaded_plugins,
                       resolve_script)
@@ -318,6 +319,12 @@ def run_case(case: Case, out_root: Path, stages: Sequence[str] | None = None,
         lock.close()
 
 
+def _own_cpu_s() -> float:
+    """CPU time [s] of this process so far (user + system)."""
+    own = resource.getrusage(resource.RUSAGE_SELF)
+    return own.ru_utime + own.ru_stime
+
+
 def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], echo,
                 make_figures: bool, force: bool) -> dict:
     summary_path = run_dir / "summary.json"
@@ -386,13 +393,23 @@ def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], ec
         echo(f"[{stage}] running in {folder}")
 
         progress = _progress_reporter(stage, case, echo)
+        usage_mark, own_cpu0 = freefem.usage_mark(), _own_cpu_s()
+
+        def usage() -> dict[str, float]:
+            """What this stage cost, whatever else runs on the machine: FreeFEM's CPU and peak
+            memory, and the CPU of slidepm itself (meshing, reading results, figures)."""
+            spent = freefem.usage_since(usage_mark)
+            spent["slidepm_cpu_s"] = _own_cpu_s() - own_cpu0
+            spent["cpu_s"] = spent["freefem_cpu_s"] + spent["slidepm_cpu_s"]
+            return spent
 
         try:
             result: StageResult = STAGE_MODULES[stage].run(case, folder, progress=progress,
                                                            **inputs)
         except (FreeFemError, HandOverError) as exc:
             summary["stages"][stage] = {"status": "failed", "error": str(exc),
-                                        "timings": {"total": time.monotonic() - t0}}
+                                        "timings": {"total": time.monotonic() - t0},
+                                        "usage": usage()}
             save()
             if isinstance(exc, FreeFemNotFound):
                 raise  # no FreeFEM (or no compiler for a plugin): exit code 4, the install hint
@@ -408,7 +425,8 @@ def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], ec
             message = (f"{exc.__class__.__name__} in slidepm after the stage's run: {exc} (its "
                        f"files are kept in {folder}; please report this with them)")
             summary["stages"][stage] = {"status": "failed", "error": message,
-                                        "timings": {"total": time.monotonic() - t0}}
+                                        "timings": {"total": time.monotonic() - t0},
+                                        "usage": usage()}
             save()
             raise StageFailed(stage, message, summary_path) from None
         if make_figures:
@@ -423,7 +441,7 @@ def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], ec
             result.timings["figures"] = time.monotonic() - t_fig
         result.timings["total"] = time.monotonic() - t0
         results[stage] = result
-        entry = {"status": "done", **result.to_json(), "fingerprint": fingerprint,
+        entry = {"status": "done", **result.to_json(), "usage": usage(), "fingerprint": fingerprint,
                  "finished": _now(), "reused": False,
                  "result_sha256": _file_sha256(folder / "result.json"),
                  "figures_sha256": _figures_sha256(json.loads(json.dumps(result.figures,

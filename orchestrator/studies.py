@@ -13,9 +13,8 @@ import csv
 import itertools
 import json
 import math
-import resource
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,8 +54,10 @@ class StudyRun:
     index: int
     settings: dict[str, object]
     figures: dict[str, float] = field(default_factory=dict)
-    wall_time: float = 0.0  # s
-    peak_memory_mb: float = 0.0  # MiB, largest FreeFEM child of this run
+    wall_time: float = 0.0  # s, while the runs shared the machine
+    peak_memory_mb: float = 0.0  # MiB, the largest FreeFem++ process of this run's stages
+    cpu_time: float = 0.0   # s, CPU of this run's stages (FreeFEM and slidepm; a stage reused
+                            # from another run counts what it cost there): the cost to compare
     status: str = "done"
     error: str = ""
     outcome: str = ""       # the run's checks and warnings, or the message it stopped with
@@ -97,7 +98,9 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict
         path = Path(out) / case.name / "summary.json"
         summary = json.loads(path.read_text()) if path.is_file() else {}
     wall = time.monotonic() - t0
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
+    usages = [entry.get("usage") or {} for entry in summary.get("stages", {}).values()]
+    cpu = sum(float(u.get("cpu_s", 0.0)) for u in usages)
+    peak = max((float(u.get("freefem_peak_memory_mb", 0.0)) for u in usages), default=0.0)
     figures, damage_class = {}, None
     for stage, entry in summary.get("stages", {}).items():
         for key in KEY_FIGURES.get(stage, []):
@@ -107,7 +110,7 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict
         cls = entry.get("figures", {}).get("damage_class")
         if isinstance(cls, int) and not isinstance(cls, bool):
             damage_class = cls
-    return {"figures": figures, "wall_time": wall, "peak_memory_mb": peak_kb / 1024.0,
+    return {"figures": figures, "wall_time": wall, "peak_memory_mb": peak, "cpu_time": cpu,
             "status": status, "error": error, "outcome": outcome(summary, error),
             "damage_class": damage_class}
 
@@ -185,14 +188,18 @@ def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 
         futures = {pool.submit(_run_one, str(case_path),
                                [*fixed, *override_texts(run.settings)],
                                str(out), run.index): run for run in runs}
-        for future, run in futures.items():
+        for done, future in enumerate(as_completed(futures), start=1):
+            run = futures[future]
             result = future.result()
             run.figures, run.wall_time = result["figures"], result["wall_time"]
             run.peak_memory_mb, run.status, run.error = (result["peak_memory_mb"],
                                                          result["status"], result["error"])
+            run.cpu_time = result.get("cpu_time", 0.0)
             run.outcome = result.get("outcome", "")
             run.damage_class = result.get("damage_class")
-            echo(f"run {run.index:03d} {run.settings}: {run.status} in {run.wall_time:.1f} s")
+            echo(f"[{done}/{len(runs)}] run {run.index:03d} {run.settings}: {run.status} in "
+                 f"{run.wall_time:.1f} s ({run.cpu_time:.1f} s CPU, "
+                 f"{run.peak_memory_mb:.0f} MiB)")
     return runs
 
 
@@ -218,6 +225,13 @@ def richardson(values: Sequence[float], ratio: float) -> tuple[float, float] | N
     return f1 - d21 / (ratio ** order - 1.0), order
 
 
+def grid_convergence_index(medium: float, fine: float, ratio: float, order: float,
+                           safety: float = 1.25) -> float:
+    """Roache's grid convergence index of the finest run (relative): ``safety`` |(medium - fine)
+    / fine| / (ratio^order - 1), the band the converged value lies in with the observed order."""
+    return safety * abs((medium - fine) / fine) / (ratio ** order - 1.0)
+
+
 def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
     """Per figure: the reference (Richardson or the finest run) and each run's relative error."""
     done = [r for r in runs if r.status == "done"]
@@ -231,19 +245,28 @@ def estimate_errors(runs: list[StudyRun]) -> dict[str, dict]:
     for name in names:
         have = [r for r in done if name in r.figures]
         reference, method, order = finest.figures.get(name), plain, None
+        reference_run: int | None = finest.index
+        gci = None
         if len(have) >= 3 and _refines_down(key):
             ordered = sorted(have, key=lambda r: -float(r.settings[key]))[-3:]
             h = [float(r.settings[key]) for r in ordered]
+            values = [r.figures[name] for r in ordered]
             if h[1] > 0 and h[2] > 0 and math.isclose(h[0] / h[1], h[1] / h[2], rel_tol=0.05):
-                extrapolated = richardson([r.figures[name] for r in ordered], h[0] / h[1])
+                extrapolated = richardson(values, h[0] / h[1])
                 if extrapolated is not None:
                     reference, order = extrapolated
-                    method = "Richardson"
+                    method, reference_run = "Richardson", None
+                    gci = grid_convergence_index(values[1], values[2], h[0] / h[1], order)
+            if (values[1] - values[0]) * (values[2] - values[1]) < 0:
+                method = (f"{plain} (the sweep does not converge monotonically: the errors "
+                          "are differences from it, not estimates)")
         if reference is None:
             continue
+        # the reference run's own error is unknown (it is not 0): it is left out, not shown as 0
         errors = {r.index: abs(r.figures[name] - reference) / max(abs(reference), 1e-300)
-                  for r in have}
-        out[name] = {"reference": reference, "method": method, "order": order, "errors": errors}
+                  for r in have if r.index != reference_run}
+        out[name] = {"reference": reference, "method": method, "order": order, "errors": errors,
+                     "reference_run": reference_run, "gci_finest": gci}
     return out
 
 
@@ -277,9 +300,16 @@ def recommend(runs: list[StudyRun], errors: dict[str, dict], target: float) -> S
     whose damage class, if it has one, is the finest run's."""
     classes = class_spread(runs)
     ok = [r for r in runs if r.status == "done"
-          and all(e["errors"].get(r.index, math.inf) <= target for e in errors.values())
+          and all(r.index == e.get("reference_run") or e["errors"].get(r.index, math.inf) <= target
+                  for e in errors.values())
           and (classes is None or r.damage_class == classes["finest_class"])]
-    return min(ok, key=lambda r: r.wall_time) if ok else None
+    return min(ok, key=cost) if ok else None
+
+
+def cost(run: StudyRun) -> float:
+    """What a run cost [s]: its CPU time (not its wall time, which depends on what else ran
+    beside it), the wall time where no CPU time was recorded."""
+    return run.cpu_time if run.cpu_time > 0 else run.wall_time
 
 
 def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun | None,
@@ -289,11 +319,11 @@ def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun 
     with open(csv_path, "w", newline="") as fh:
         writer = csv.writer(fh)
         settings = list(runs[0].settings) if runs else []
-        writer.writerow(["run", *settings, "status", "wall_time_s", "peak_memory_mb",
+        writer.writerow(["run", *settings, "status", "cpu_time_s", "wall_time_s", "peak_memory_mb",
                          *names, *[f"{n}_rel_error" for n in names], "damage_class", "outcome"])
         for r in runs:
             writer.writerow([r.index, *[r.settings[k] for k in settings], r.status,
-                             f"{r.wall_time:.3f}", f"{r.peak_memory_mb:.1f}",
+                             f"{r.cpu_time:.3f}", f"{r.wall_time:.3f}", f"{r.peak_memory_mb:.1f}",
                              *[r.figures.get(n, "") for n in names],
                              *[errors[n]["errors"].get(r.index, "") for n in names],
                              "" if r.damage_class is None else r.damage_class, r.outcome])
@@ -313,18 +343,20 @@ def format_table(runs: list[StudyRun], errors: dict) -> str:
     names = sorted(errors)
     settings = list(runs[0].settings) if runs else []
     classes = class_spread(runs)
-    head = ["run", *settings, "time [s]", "mem [MiB]", *[f"{n} (err)" for n in names]]
+    head = ["run", *settings, "CPU [s]", "wall [s]", "mem [MiB]", *[f"{n} (err)" for n in names]]
     if classes is not None:
         head.append("class")
     rows = []
     for r in runs:
-        cells = [f"{r.index:03d}", *[str(r.settings[k]) for k in settings], f"{r.wall_time:.1f}",
-                 f"{r.peak_memory_mb:.0f}"]
+        cells = [f"{r.index:03d}", *[str(r.settings[k]) for k in settings], f"{r.cpu_time:.1f}",
+                 f"{r.wall_time:.1f}", f"{r.peak_memory_mb:.0f}"]
         for n in names:
             value = r.figures.get(n)
             err = errors[n]["errors"].get(r.index)
             if value is None:
                 cells.append("-")
+            elif r.index == errors[n].get("reference_run"):
+                cells.append(f"{value:.4g} (unknown)")
             elif err is None:
                 cells.append(f"{value:.4g} (-)")
             else:
@@ -340,6 +372,10 @@ def format_table(runs: list[StudyRun], errors: dict) -> str:
     for n in names:
         e = errors[n]
         extra = f", observed order {e['order']:.2f}" if e["order"] is not None else ""
+        if e.get("gci_finest") is not None:
+            extra += f", grid convergence index of the finest run {100 * e['gci_finest']:.2f} %"
+        if e.get("reference_run") is not None:
+            extra += f"; run {e['reference_run']:03d}'s own error is unknown"
         lines.append(f"reference {n} = {e['reference']:.6g} ({e['method']}{extra})")
     if classes is not None:
         lines.append(classes["statement"])

@@ -26,6 +26,10 @@ def test_errors_and_recommendation_pick_the_cheapest_run_within_target():
     e = errors["slope.factor_of_safety"]
     assert e["method"] == "Richardson" and e["reference"] == pytest.approx(1.2)
     assert e["errors"][0] == pytest.approx(0.1 / 1.2)
+    # the finest run's error is estimated too, and its grid convergence index (Roache, Fs 1.25)
+    assert e["errors"][2] == pytest.approx(0.1 * 0.25**2 / 1.2)
+    f2, f1 = 1.2 + 0.1 * 0.25, 1.2 + 0.1 * 0.0625
+    assert e["gci_finest"] == pytest.approx(1.25 * (f2 - f1) / f1 / 3.0)
     assert study.recommend(runs, errors, 0.05).index == 1  # 0.025 / 1.2 = 2.1 % < 5 %
     assert study.recommend(runs, errors, 1e-6) is None
 
@@ -52,6 +56,32 @@ def test_a_sweep_that_changes_the_damage_class_says_so_and_recommends_only_the_f
     for r in runs:
         r.damage_class = None
     assert study.class_spread(runs) is None and "class" not in study.format_table(runs, errors)
+
+
+def test_a_sweep_that_does_not_converge_monotonically_gives_no_error_to_its_reference():
+    """The fictive building's structural yield of 2026-12-19: 141 / 130 / 132 kN/m at 0.3 / 0.2
+    / 0.15 m. No Richardson; the finest run is the reference, its own error is not 0 but
+    unknown (left out, shown as such), and the method says the sweep is not monotone."""
+    runs = [study.StudyRun(i, {"structure.mesh_size": h}, {"structure.yield_force": f},
+                           wall_time=10.0, cpu_time=t)
+            for i, (h, f, t) in enumerate([(0.3, 141e3, 2.0), (0.2, 130e3, 5.0), (0.15, 132e3, 9.0)])]
+    e = study.estimate_errors(runs)["structure.yield_force"]
+    assert e["reference"] == 132e3 and e["reference_run"] == 2 and 2 not in e["errors"]
+    assert "not converge monotonically" in e["method"]
+    assert e["errors"][1] == pytest.approx(2 / 132)
+    table = study.format_table(runs, study.estimate_errors(runs))
+    assert "1.32e+05 (unknown)" in table and "CPU [s]" in table.splitlines()[0]
+    assert study.recommend(runs, study.estimate_errors(runs), 0.02).index == 1  # cheapest within
+    assert study.recommend(runs, study.estimate_errors(runs), 0.001).index == 2  # the reference
+
+
+def test_the_cheapest_run_is_the_one_with_least_cpu_not_least_wall_time():
+    """Two runs that shared the machine: the wall times say nothing about cost."""
+    runs = [study.StudyRun(0, {"slope.mesh_size": 0.5}, {"slope.triggered_area": 80.0},
+                           wall_time=3.0, cpu_time=8.0),
+            study.StudyRun(1, {"slope.mesh_size": 1.0}, {"slope.triggered_area": 80.5},
+                           wall_time=6.0, cpu_time=2.0)]
+    assert study.recommend(runs, study.estimate_errors(runs), 0.05).index == 1
 
 
 @pytest.mark.parametrize("key", ["slope.adapt_size", "propagation.wall_mesh_size"])
@@ -90,7 +120,11 @@ def test_study_on_the_dupuit_dam_extrapolates_towards_the_exact_discharge(tmp_pa
     out = tmp_path / "runs" / "dam-study"
     data = json.loads((out / "study.json").read_text())
     assert len(data["runs"]) == 3 and all(r["status"] == "done" for r in data["runs"])
-    assert all(r["wall_time"] > 0 and r["peak_memory_mb"] > 0 for r in data["runs"])
+    # each run's own cost, from the kernel's accounting of its FreeFem++ process: a seepage
+    # solve on a 10 m dam takes well under a second and tens of MiB, whatever else runs
+    assert all(r["wall_time"] > 0 and 0 < r["cpu_time"] < 60 and 5 < r["peak_memory_mb"] < 2000
+               for r in data["runs"])
+    assert "[3/3] run" in proc.stdout
     exact = 1e-5 * (25 - 1) / 20
     reference = data["errors"]["seepage.discharge_in"]["reference"]
     assert reference == pytest.approx(exact, rel=0.01)
