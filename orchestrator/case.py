@@ -869,10 +869,17 @@ def _anchor_paths(raw: dict, path: Path) -> None:
     load["pressure_file"] = str(target)
 
 
+MAX_EXTENDS_DEPTH = 32   # cases in a chain of extends; more is a mistake, not a design
+
+
 def _read_with_base(path: Path, chain: list[Path], origins: dict[str, str],
                     extends: Any = _MISSING) -> dict:
     """The case's TOML, on top of the case it extends (case.extends, or ``extends`` given on the
     command line), recursively. ``origins`` gets, for every key, the file that set it last."""
+    if len(chain) > MAX_EXTENDS_DEPTH:
+        raise CaseError([Problem(str(chain[0]), "case.extends", _MISSING,
+                                 f"starts a chain of more than {MAX_EXTENDS_DEPTH} cases extending "
+                                 "one another", "let the case extend its base directly")])
     raw = _read_toml(path)
     _anchor_paths(raw, path)
     if extends is _MISSING:

@@ -414,3 +414,14 @@ def test_an_override_can_name_an_entry_of_a_list_of_tables():
     with pytest.raises(CaseError) as info:
         load_case(BUILDING, ["structure.materials[9].yield_stress=2.5e6"])
     assert "no [9]" in str(info.value)
+
+
+def test_a_very_long_chain_of_extends_is_a_message(tmp_path):
+    """1200 cases each extending the one before: a message, not a RecursionError."""
+    shutil.copy(BUILDING, tmp_path / "c0.toml")
+    for i in range(1, 1201):
+        (tmp_path / f"c{i}.toml").write_text(f'[case]\nextends = "c{i - 1}.toml"\n')
+    with pytest.raises(CaseError) as info:
+        load_case(tmp_path / "c1200.toml")
+    assert "chain of more than" in str(info.value)
+    assert load_case(tmp_path / "c20.toml").section("structure")["mesh_size"] == 0.1
