@@ -28,12 +28,13 @@ demo: setup
 	$(BIN)/slidepm report runs/demo-scene
 
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q --durations=15
 
 # a loop of minutes while working: unit, validation and robustness tests, and one small case per
 # stage (the default suite is `make test`)
 QUICK := tests/test_case_validation.py tests/robustness tests/test_coupling.py tests/test_geometry.py \
 	tests/test_meshing.py tests/test_docs.py tests/test_runner.py tests/test_rheology.py tests/test_api.py \
+	tests/test_field_regression.py \
 	tests/test_seepage.py::test_dupuit_discharge_rectangular_dam_within_3_percent \
 	tests/test_slope_solver.py::test_infinite_slope_water_rise \
 	tests/test_propagation_energy.py::test_collapsing_column_keeps_its_energy_and_its_front_speed \

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import signal
 import sys
@@ -30,6 +31,52 @@ class Interrupted(KeyboardInterrupt):
 
 def _raise_interrupted(signum, _frame):
     raise Interrupted(signum)
+
+
+log = logging.getLogger("slidepm")
+
+
+class _Echo:
+    """Where a run's lines go: the ``slidepm`` logger (INFO; -q shows warnings and the verdict
+    only, -v adds each FreeFEM command). Progress lines replace one another on a terminal and
+    are plain lines otherwise (a log file, CI)."""
+
+    def __init__(self, stream=None):
+        self.stream = stream or sys.stdout
+        self.live = bool(getattr(self.stream, "isatty", lambda: False)()) \
+            and log.isEnabledFor(logging.INFO)
+        self.width = 0
+
+    def _end_live_line(self) -> None:
+        if self.width:
+            self.stream.write("\r" + " " * self.width + "\r")
+            self.width = 0
+
+    def __call__(self, line: str) -> None:
+        self._end_live_line()
+        if "warning:" in line:
+            log.warning(line)
+        else:
+            log.info(line)
+
+    def progress(self, line: str) -> None:
+        if not self.live:
+            log.info(line)
+            return
+        self._end_live_line()
+        self.stream.write(line)
+        self.stream.flush()
+        self.width = len(line)
+
+
+def _configure_logging(args) -> None:
+    level = logging.DEBUG if getattr(args, "verbose", False) else \
+        logging.WARNING if getattr(args, "quiet", False) else logging.INFO
+    handler = logging.StreamHandler(sys.stdout)
+    handler.setFormatter(logging.Formatter("%(message)s"))
+    log.handlers[:] = [handler]
+    log.setLevel(level)
+    log.propagate = False
 
 
 def shipped_cases() -> dict[str, Path]:
@@ -109,21 +156,23 @@ def _cmd_run(args) -> int:
                                  f"run some of {', '.join(case.stages)}, or add the stage to "
                                  "case.stages")])
     if case.script_overrides:
-        print(f"note: {case.path} runs its own FreeFEM script(s): "
-              f"{', '.join(str(p) for p in case.script_overrides)}")
+        log.warning(f"note: {case.path} runs its own FreeFEM script(s): "
+                    f"{', '.join(str(p) for p in case.script_overrides)}")
     costs = plausibility.estimate(case)
     plausibility.check_fits(case, costs)
-    print("cost estimate:")
+    log.info("cost estimate:")
     for line in plausibility.summary_lines(costs):
-        print(line)
+        log.info(line)
     for text in plausibility.warnings(case):
-        print(f"warning: {text}")
-    summary = run_case(case, Path(args.out), stages, make_figures=not args.no_figures,
-                       force=args.force)
+        log.warning(f"warning: {text}")
+    echo = _Echo()
+    summary = run_case(case, Path(args.out), stages, echo=echo,
+                       make_figures=not args.no_figures, force=args.force)
+    echo._end_live_line()
     run_dir = Path(args.out) / case.name
     for stage, entry in summary["stages"].items():
         status = "reused" if entry.get("reused") else entry.get("status")
-        print(f"  {stage}: {status} ({entry.get('timings', {}).get('total', 0):.0f} s)")
+        log.info(f"  {stage}: {status} ({entry.get('timings', {}).get('total', 0):.0f} s)")
     for line in verdict_lines(summary):
         print(line)
     print(f"summary: {run_dir / 'summary.json'}; report: slidepm report {run_dir}")
@@ -144,8 +193,8 @@ def _cmd_study(args) -> int:
                                  "give CASE and --vary KEY=V1,V2,..., or --preset NAME "
                                  f"(one of {', '.join(presets.PRESETS)})")])
     case_path = resolve_case_path(case_name)
-    case = load_case(case_path, fixed)
-    grid = study.parse_vary(vary, case.path, fixed)
+    case = load_case(case_path, fixed, args.allow_scripts)
+    grid = study.parse_vary(vary, case.path, fixed, args.allow_scripts)
     try:
         target = float(args.target.rstrip("%")) / (100.0 if args.target.endswith("%") else 1.0)
     except ValueError:
@@ -156,8 +205,9 @@ def _cmd_study(args) -> int:
                                  "give a relative error, e.g. --target 3%")])
     out = Path(args.out) / f"{case.name}-study"
     try:
-        runs = study.run_study(case.path, grid, out, workers=args.workers, fixed=fixed,
-                               scheduler=args.scheduler)
+        runs = study.run_study(case.path, grid, out, workers=args.workers, echo=log.info,
+                               fixed=fixed, scheduler=args.scheduler,
+                               allow_scripts=args.allow_scripts)
     except study.SchedulerError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_CASE_ERROR
@@ -232,9 +282,15 @@ def build_parser() -> argparse.ArgumentParser:
         "SLIDE-PM: how badly would a mud flow from this slope damage this building? "
         "Three FreeFEM models: slope instability, propagation and impact, structure."))
     parser.add_argument("--version", action="version", version=f"slidepm {__version__}")
+    loudness = argparse.ArgumentParser(add_help=False)
+    group = loudness.add_mutually_exclusive_group()
+    group.add_argument("-q", "--quiet", action="store_true",
+                       help="print only warnings, errors and the verdict")
+    group.add_argument("-v", "--verbose", action="store_true",
+                       help="also print each FreeFEM command, its CPU time and memory")
     sub = parser.add_subparsers(dest="command", required=True)
 
-    p_run = sub.add_parser("run", help="run a case's stages", description=(
+    p_run = sub.add_parser("run", parents=[loudness], help="run a case's stages", description=(
         "Run the stages of CASE (a case .toml, its folder, or a shipped case name) and write "
         "runs/<case>/<stage>/ and runs/<case>/summary.json."))
     p_run.add_argument("case")
@@ -258,7 +314,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="accept the FreeFEM scripts next to the case file")
     p_val.set_defaults(func=_cmd_validate)
 
-    p_study = sub.add_parser("study", help="measure speed against accuracy over settings",
+    p_study = sub.add_parser("study", parents=[loudness], help="measure speed against accuracy over settings",
                              description=(
         "Run CASE over the grid of --vary settings (several runs at once), estimate each key "
         "figure's error (Richardson extrapolation when one key is refined by a constant ratio, "
@@ -282,6 +338,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "slidepm and FreeFEM and share this file system (default: a local "
                          "process pool, no Dask)")
     p_study.add_argument("--out", default="runs", help="results under OUT/<case>-study/")
+    p_study.add_argument("--allow-scripts", action="store_true", help="run the FreeFEM scripts "
+                         "in the case's folder in every run (a script can run any command: "
+                         "read them first)")
     p_study.set_defaults(func=_cmd_study)
 
     p_report = sub.add_parser("report", help="write one HTML page for a run", description=(
@@ -307,6 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    _configure_logging(args)
     for signum in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(signum, _raise_interrupted)
     try:

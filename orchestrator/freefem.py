@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import logging
 import math
 import os
 import re
@@ -243,6 +244,9 @@ def _wait_with_usage(proc: subprocess.Popen, timeout: float) -> tuple[float, flo
         pause = min(0.1, 2 * pause)
 
 
+_log = logging.getLogger("slidepm")
+
+
 _ERROR_PATTERNS = [
     re.compile(r"(Exec error.*|Error line.*|.*[Ee]rror\s*:.*|Assertion fail.*|.*Compile error.*)"),
     re.compile(r".*(load: .*|Load error.*|Error load.*)"),
@@ -416,6 +420,7 @@ def run_script(
     env = freefem_environment(extra_include=[workdir / "lib"], extra_load=[workdir / "lib"])
     cmd = [executable, "-nw", "-v", "0", script_name]
 
+    _log.debug(f"running {' '.join(shlex.quote(c) for c in cmd)} in {workdir}")
     start = time.monotonic()
     with open(log_path, "w", encoding="utf-8", errors="replace") as log:
         log.write(f"# slidepm: script {script_name} from {source}\n")
@@ -464,6 +469,8 @@ def run_script(
         elapsed = time.monotonic() - start
         log.write(f"# slidepm: return code {proc.returncode}, wall time {elapsed:.2f} s\n")
 
+    _log.debug(f"FreeFem++ {script_name} in {workdir}: return code {proc.returncode}, "
+               f"{elapsed:.1f} s wall, {cost[0]:.1f} s CPU, {cost[1]:.0f} MiB")
     if timed_out:
         raise FreeFemTimeout(target, proc.returncode,
                              f"stopped after {timeout:g} s; raise the stage's time limit "

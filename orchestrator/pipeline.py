@@ -34,6 +34,7 @@ from .case import Case, case_toml, slope_outline
 from .freefem import (FreeFemError, FreeFemNotFound, included_library, loaded_plugins,
                       resolve_script)
 from .stages import propagation, seepage, slope, structure
+from .outputs import units_map
 from .stages.base import StageResult
 
 STAGE_MODULES = {"seepage": seepage, "slope": slope, "propagation": propagation,
@@ -215,6 +216,7 @@ def _progress_reporter(stage: str, case: Case, echo):
     step count and what the script says."""
     start = time.monotonic()
     end_time = float(case.section("propagation")["end_time"]) if stage == "propagation" else None
+    echo = getattr(echo, "progress", echo)   # a terminal's echo updates one line in place
 
     def progress(done: int, total: int, text: str) -> None:
         elapsed = time.monotonic() - start
@@ -346,6 +348,7 @@ def _run_stages(case: Case, out_root: Path, run_dir: Path, stages: list[str], ec
 
     def save() -> None:
         summary["updated"] = _now()
+        summary["units"] = units_map(summary["stages"])
         write_json_atomically(summary_path, summary)
 
     # Stages not run now but finished before in this run folder can feed the ones that run.

@@ -27,6 +27,7 @@ from typing import Any
 
 from . import __version__
 from .case import STAGES
+from .outputs import OUTPUTS
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -74,81 +75,10 @@ STAGE_PURPOSE = {
                  "roof displacement curve gives the capacity and the damage class.",
 }
 
-# Key figures per stage, in the order shown; units from the stage modules' docstrings.
+# Key figures per stage, in the order shown, in their shown units (orchestrator/outputs.py).
 KEY_FIGURES: dict[str, list[Quantity]] = {
-    "seepage": [
-        Quantity("converged", "converged"),
-        Quantity("iterations", "Newton iterations"),
-        Quantity("discharge_in", "discharge in", "m²/s per m"),
-        Quantity("discharge_out", "discharge out", "m²/s per m"),
-        Quantity("discharge_balance", "discharge mismatch (in - out) / max", "%", 100.0),
-        Quantity("table_left", "water table level, left side", "m"),
-        Quantity("table_right", "water table level, right side", "m"),
-        Quantity("mesh_size", "mesh size", "m"),
-        Quantity("n_nodes", "mesh nodes"),
-        Quantity("n_triangles", "mesh triangles"),
-    ],
-    "slope": [
-        Quantity("analysis_mode", "analysis"),
-        Quantity("failed", "slope failed"),
-        Quantity("critical_water_depth", "critical water table depth below the surface", "m"),
-        Quantity("critical_water_depth_converged", "last stable table depth", "m"),
-        Quantity("critical_water_depth_diverged", "first failing table depth", "m"),
-        Quantity("factor_of_safety", "factor of safety", "-"),
-        Quantity("factor_of_safety_converged", "last stable strength reduction factor", "-"),
-        Quantity("factor_of_safety_diverged", "first failing strength reduction factor", "-"),
-        Quantity("triggered_area", "triggered area", "m² per m"),
-        Quantity("triggered_nodes", "nodes in the triggered mass"),
-        Quantity("jump_threshold_used", "displacement-jump threshold", "m"),
-        Quantity("area_sensitivity", "triggered area at relative thresholds", "m² per m"),
-        Quantity("max_displacement_converged", "largest displacement, last stable step", "m"),
-        Quantity("n_triangles", "mesh triangles"),
-        Quantity("n_dofs", "degrees of freedom"),
-    ],
-    "propagation": [
-        Quantity("released_area", "released area", "m² per m"),
-        Quantity("arrival_time", "arrival time at the wall", "s"),
-        Quantity("peak_impact_force", "peak impact force", "kN/m", 1e-3),
-        Quantity("peak_time", "time of the peak", "s"),
-        Quantity("peak_impact_force_windowed", "peak impact force, moving average (demand)",
-                 "kN/m", 1e-3),
-        Quantity("peak_windowed_time", "time of the averaged peak", "s"),
-        Quantity("peak_viscous_force", "viscous part at the peak", "kN/m", 1e-3),
-        Quantity("residual_force", "residual force at rest", "kN/m", 1e-3),
-        Quantity("equivalent_viscosity", "equivalent Newtonian viscosity", "Pa s"),
-        Quantity("bingham_calibration", "Bingham calibration (Eqs. 10-11)", "SI"),
-        Quantity("mass_error", "mass error", "%", 100.0),
-        Quantity("volume_correction_total", "total volume correction", "%", 100.0),
-        Quantity("checks", "run checks"),
-        Quantity("stop_reason", "stop reason"),
-        Quantity("steps", "time steps"),
-        Quantity("dt_min", "smallest time step", "s"),
-        Quantity("n_remeshings", "remeshings"),
-        Quantity("mesh_size", "mesh size", "m"),
-    ],
-    "structure": [
-        Quantity("damage_state", "damage state"),
-        Quantity("damage_class", "damage class (0 little or none, 1 medium, 2 considerable)"),
-        Quantity("peak_force_per_width", "demand: peak impact force", "kN/m", 1e-3),
-        Quantity("capacity_per_width", "capacity", "kN/m", 1e-3),
-        Quantity("capacity_demand_ratio", "capacity / demand", "-"),
-        Quantity("first_yield_force", "first yield force (over the loaded width)", "kN", 1e-3),
-        Quantity("structural_yield_force", "structural yield force (over the loaded width)",
-                 "kN", 1e-3),
-        Quantity("peak_displacement", "roof displacement at the demand", "mm", 1e3),
-        Quantity("drift_ratio", "drift: roof displacement / building height", "%", 100.0),
-        Quantity("building_height", "building height", "m"),
-        Quantity("loaded_width", "loaded width (out-of-plane thickness)", "m"),
-        Quantity("capacity_reached", "capacity plateau reached"),
-        Quantity("termination", "loading stopped"),
-        Quantity("all_steps_converged", "every load step converged"),
-        Quantity("plane_mode", "model"),
-        Quantity("n_triangles", "mesh triangles"),
-        Quantity("n_dofs", "degrees of freedom"),
-        Quantity("collapse_criterion", "collapse criterion"),
-        Quantity("elastic_criterion", "elastic criterion"),
-    ],
-}
+    stage: [Quantity(o.key, o.meaning, o.shown_unit, o.scale) for o in declared]
+    for stage, declared in OUTPUTS.items()}
 
 # The figures figures.py draws (orchestrator.figures.PLOTTERS), with their captions.
 STAGE_FIGURES: dict[str, list[FigureSpec]] = {

@@ -21,15 +21,7 @@ from pathlib import Path
 from typing import Sequence
 
 from .case import CaseError, Problem, load_case, override_texts, parse_override
-
-#: The figures a study follows, per stage (scalars only). The flow's raw peak and its time are
-#: left out: a remeshing spike sets them (the windowed peak is the design figure).
-KEY_FIGURES = {
-    "seepage": ["discharge_in"],
-    "slope": ["critical_water_depth", "factor_of_safety", "triggered_area"],
-    "propagation": ["peak_impact_force_windowed", "arrival_time", "residual_force"],
-    "structure": ["capacity", "structural_yield_force", "peak_displacement"],
-}
+from .outputs import study_keys
 
 #: Keys whose smaller value means a finer discretisation (the refinement direction).
 REFINING_KEYS = ("mesh_size", "size", "adapt_size", "wall_mesh_size", "water_rise_step",
@@ -64,7 +56,8 @@ class StudyRun:
     damage_class: int | None = None  # the structure stage's class (0, 1, 2), None without it
 
 
-def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = ()) -> dict[str, list]:
+def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = (),
+               allow_scripts: bool = False) -> dict[str, list]:
     """``KEY=V1,V2,...`` options into {key: [values]}; values are read as TOML."""
     grid = {}
     for item in items:
@@ -79,15 +72,16 @@ def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = ())
         grid[key.strip()] = values
     # Validate every combination before anything runs.
     for combo in itertools.product(*grid.values()):
-        load_case(case_path, [*fixed, *override_texts(dict(zip(grid, combo)))])
+        load_case(case_path, [*fixed, *override_texts(dict(zip(grid, combo)))], allow_scripts)
     return grid
 
 
-def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict:
+def _run_one(case_path: str, overrides: list[str], out: str, index: int,
+             allow_scripts: bool = False) -> dict:
     """One study run in a worker process (the pipeline with overrides); returns a plain dict."""
     from .pipeline import StageFailed, run_case
 
-    case = load_case(case_path, overrides)
+    case = load_case(case_path, overrides, allow_scripts)
     case.name = f"run-{index:03d}"
     t0 = time.monotonic()
     status, error, summary = "done", "", {}
@@ -103,7 +97,7 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int) -> dict
     peak = max((float(u.get("freefem_peak_memory_mb", 0.0)) for u in usages), default=0.0)
     figures, damage_class = {}, None
     for stage, entry in summary.get("stages", {}).items():
-        for key in KEY_FIGURES.get(stage, []):
+        for key in study_keys(stage):
             value = entry.get("figures", {}).get(key)
             if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
                 figures[f"{stage}.{key}"] = float(value)
@@ -178,7 +172,8 @@ def _executor(workers: int, scheduler: str | None):
 
 
 def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 2,
-              echo=print, fixed: Sequence[str] = (), scheduler: str | None = None) -> list[StudyRun]:
+              echo=print, fixed: Sequence[str] = (), scheduler: str | None = None,
+              allow_scripts: bool = False) -> list[StudyRun]:
     """Run every combination of ``grid`` (``workers`` at once, on ``scheduler``: see
     :func:`_executor`) and collect each run's figures, wall time and peak memory."""
     runs = [StudyRun(i, dict(zip(grid, combo)))
@@ -187,7 +182,7 @@ def run_study(case_path: Path, grid: dict[str, list], out: Path, workers: int = 
     with _executor(workers, scheduler) as pool:
         futures = {pool.submit(_run_one, str(case_path),
                                [*fixed, *override_texts(run.settings)],
-                               str(out), run.index): run for run in runs}
+                               str(out), run.index, allow_scripts): run for run in runs}
         for done, future in enumerate(as_completed(futures), start=1):
             run = futures[future]
             result = future.result()

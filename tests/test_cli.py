@@ -103,3 +103,55 @@ def test_a_stage_whose_input_stage_never_ran_says_so(tmp_path):
     proc = slidepm("run", str(case), "--out", str(tmp_path / "runs"), "--stages", "structure")
     assert proc.returncode == 3 and "Traceback" not in proc.stderr
     assert "comes from the propagation stage" in proc.stderr
+
+
+DAM = """
+[case]
+stages = ["seepage"]
+[slope]
+mesh_size = 1.0
+[[slope.layers]]
+polygon = [[0, 0], [10, 0], [10, 6], [0, 6]]
+conductivity = 1e-5
+[seepage]
+table_left = 5.0
+table_right = 1.0
+kr_min = 1e-6
+"""
+
+
+def test_quiet_and_verbose(tmp_path):
+    """-q: only warnings, errors and the verdict; -v: also each FreeFEM command and its cost.
+    Not a terminal here, so progress comes as plain lines, no carriage returns."""
+    case = tmp_path / "dam.toml"
+    case.write_text(DAM)
+    normal = slidepm("run", str(case), "--out", str(tmp_path / "a"), "--no-figures")
+    quiet = slidepm("run", str(case), "--out", str(tmp_path / "b"), "--no-figures", "-q")
+    verbose = slidepm("run", str(case), "--out", str(tmp_path / "c"), "--no-figures", "-v")
+    assert normal.returncode == quiet.returncode == verbose.returncode == 0, normal.stderr
+    assert "[seepage] running in" in normal.stdout and "cost estimate" in normal.stdout
+    assert "\r" not in normal.stdout
+    assert "[seepage]" not in quiet.stdout and "cost estimate" not in quiet.stdout
+    assert "summary:" in quiet.stdout
+    assert "FreeFem++ seepage.edp in" in verbose.stdout and "MiB" in verbose.stdout
+    assert "FreeFem++ seepage.edp in" not in normal.stdout
+
+
+def test_progress_updates_one_line_on_a_terminal():
+    import argparse
+    import io
+
+    from orchestrator import cli
+
+    class Terminal(io.StringIO):
+        def isatty(self):
+            return True
+
+    cli._configure_logging(argparse.Namespace(quiet=False, verbose=False))
+    screen = Terminal()
+    echo = cli._Echo(screen)
+    echo.progress("[propagation] t = 1 of 10 s")
+    echo.progress("[propagation] t = 2 of 10 s")
+    assert screen.getvalue().count("\n") == 0 and screen.getvalue().endswith("t = 2 of 10 s")
+    echo._end_live_line()
+    assert screen.getvalue().endswith("\r")

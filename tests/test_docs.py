@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import re
 
-from orchestrator import casedoc
+from orchestrator import casedoc, outputs
 from orchestrator.case import SCHEMA, load_case
 
 from conftest import ROOT
@@ -12,6 +12,11 @@ from conftest import ROOT
 def test_case_format_page_matches_schema():
     assert casedoc.DOC_PATH.read_text() == casedoc.render(), (
         "docs/case-format.md is stale: run `python -m orchestrator.casedoc`")
+
+
+def test_outputs_page_matches_the_outputs_table():
+    assert outputs.DOC_PATH.read_text() == outputs.render(), (
+        "docs/outputs.md is stale: run `python -m orchestrator.outputs`")
 
 
 def test_template_is_valid_and_mentions_every_key():

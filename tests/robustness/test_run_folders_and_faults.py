@@ -163,6 +163,10 @@ def test_a_script_next_to_a_case_never_runs_unannounced(tmp_path):
     proc = slidepm("run", str(case_file), "--out", str(tmp_path / "runs"))
     assert proc.returncode == 2 and "--allow-scripts" in proc.stderr
     assert not (case_file.parent / "pwned.txt").exists()
+    proc = slidepm("study", str(case_file), "--vary", "structure.mesh_size=0.3,0.2",
+                   "--out", str(tmp_path / "runs"))
+    assert proc.returncode == 2 and "--allow-scripts" in proc.stderr
+    assert not (case_file.parent / "pwned.txt").exists()
     proc = slidepm("validate", str(case_file), "--allow-scripts")
     assert proc.returncode == 0 and "structure.edp" in proc.stdout
     case = load_case(case_file, allow_scripts=True)
