@@ -63,9 +63,9 @@ def _structure(folder: Path) -> Path:
     g = sf.cantilever_wall(folder / "mesh.msh", height=3.0, t=0.3, lc=0.075)
     q = 60e3
     p = sf.params(g["regions"], [sf.material(1, E=30e9, nu=0.2, sy=3.5e6, thickness=1.0)],
-                  planeMode=0, fixedLabels=[g["base"]], impactLabel=g["face"],
-                  impactY=[-1.0, 4.0], impactP=[q, q], ctrlX=g["ctrl"][0], ctrlY=g["ctrl"][1],
-                  dispMax=0.05, nSteps=4, peakForce=q * 3.0)
+                  structPlaneMode=0, structFixedLabels=[g["base"]], structImpactLabel=g["face"],
+                  structImpactY=[-1.0, 4.0], structImpactP=[q, q], structCtrlX=g["ctrl"][0], structCtrlY=g["ctrl"][1],
+                  structDispMax=0.05, structNSteps=4, structPeakForce=q * 3.0)
     sf.run_structure(folder, p)
     return folder / "structure_final.vtu"
 

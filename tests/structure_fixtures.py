@@ -168,41 +168,41 @@ def portal_frame(path: Path, span=3.0, hc=2.5, wc=0.3, db=0.5, lc=0.1):
 # parameters and running
 # ---------------------------------------------------------------------------------------------
 def material(model=0, E=30e9, nu=0.2, rho=0.0, sy=0.0, c=0.0, phi=0.0, psi=None, thickness=1.0):
-    return {"matModel": model, "matE": E, "matNu": nu, "matRho": rho, "matYield": sy,
-            "matCohesion": c, "matFriction": phi, "matDilatancy": phi if psi is None else psi,
-            "matThickness": thickness}
+    return {"structMatModel": model, "structMatE": E, "structMatNu": nu, "structMatRho": rho, "structMatYield": sy,
+            "structMatCohesion": c, "structMatFriction": phi, "structMatDilatancy": phi if psi is None else psi,
+            "structMatThickness": thickness}
 
 
 def params(regions: list[int], materials: list[dict], **over) -> dict:
     """A complete params.idp dict: defaults for everything, materials per region, overrides."""
     p = {
-        "planeMode": 0, "dpMatch": 0, "gravity": 0.0,
-        "fixedLabels": [], "rollerXLabels": [], "rollerYLabels": [],
-        "springLabels": [], "springKn": [], "springKs": [],
-        "slabLabels": [], "slabLoads": [], "nDeadSteps": 1,
-        "impactLabel": 2, "impactY": [0.0, 1.0], "impactP": [1.0, 1.0],
-        "ctrlX": 0.0, "ctrlY": 0.0, "ctrlDirX": 1.0, "ctrlDirY": 0.0,
-        "peakForce": 0.0, "dispMax": -10.0, "nSteps": 20, "maxCutbacks": 6,
-        "newtonTol": 1e-9, "newtonMaxIt": 25, "capTol": 0.02, "stopAtCapacity": False,
-        "yieldSecantDrop": 0.05,
-        "cutX0": [], "cutY0": [], "cutX1": [], "cutY1": [], "cutPoints": 100,
+        "structPlaneMode": 0, "structDpMatch": 0, "structGravity": 0.0,
+        "structFixedLabels": [], "structRollerXLabels": [], "structRollerYLabels": [],
+        "structSpringLabels": [], "structSpringKn": [], "structSpringKs": [],
+        "structSlabLabels": [], "structSlabLoads": [], "structNDeadSteps": 1,
+        "structImpactLabel": 2, "structImpactY": [0.0, 1.0], "structImpactP": [1.0, 1.0],
+        "structCtrlX": 0.0, "structCtrlY": 0.0, "structCtrlDirX": 1.0, "structCtrlDirY": 0.0,
+        "structPeakForce": 0.0, "structDispMax": -10.0, "structNSteps": 20, "structMaxCutbacks": 6,
+        "structNewtonTol": 1e-9, "structNewtonMaxIt": 25, "structCapTol": 0.02, "structStopAtCapacity": False,
+        "structYieldSecantDrop": 0.05,
+        "structCutX0": [], "structCutY0": [], "structCutX1": [], "structCutY1": [], "structCutPoints": 100,
     }
-    p["regionIds"] = [int(r) for r in regions]
+    p["structRegionIds"] = [int(r) for r in regions]
     for key in materials[0]:
         values = [m[key] for m in materials]
-        p[key] = [int(v) for v in values] if key == "matModel" else [float(v) for v in values]
+        p[key] = [int(v) for v in values] if key == "structMatModel" else [float(v) for v in values]
     for key, value in over.items():
         if key not in p:
             raise KeyError(f"unknown structure parameter {key}")
         p[key] = value
     # lists of floats for real arrays, ints for label arrays
-    for key in ("impactY", "impactP", "springKn", "springKs", "slabLoads",
-                "cutX0", "cutY0", "cutX1", "cutY1"):
+    for key in ("structImpactY", "structImpactP", "structSpringKn", "structSpringKs", "structSlabLoads",
+                "structCutX0", "structCutY0", "structCutX1", "structCutY1"):
         p[key] = [float(v) for v in p[key]]
-    for key in ("fixedLabels", "rollerXLabels", "rollerYLabels", "springLabels", "slabLabels"):
+    for key in ("structFixedLabels", "structRollerXLabels", "structRollerYLabels", "structSpringLabels", "structSlabLabels"):
         p[key] = [int(v) for v in p[key]]
-    for key in ("gravity", "ctrlX", "ctrlY", "ctrlDirX", "ctrlDirY", "peakForce", "dispMax",
-                "newtonTol", "capTol", "yieldSecantDrop"):
+    for key in ("structGravity", "structCtrlX", "structCtrlY", "structCtrlDirX", "structCtrlDirY", "structPeakForce", "structDispMax",
+                "structNewtonTol", "structCapTol", "structYieldSecantDrop"):
         p[key] = float(p[key])
     return p
 

@@ -128,9 +128,9 @@ def test_consistent_tangent_matches_finite_differences(tmp_path):
 def _cantilever(tmp_path, plane_mode, H=3.0, t=0.3, b=0.5, E=30e9, nu=0.2, q=10e3):
     g = sf.cantilever_wall(tmp_path / "mesh.msh", height=H, t=t, lc=t / 4)
     p = sf.params(g["regions"], [sf.material(0, E=E, nu=nu, thickness=b)],
-                  planeMode=plane_mode, fixedLabels=[g["base"]], impactLabel=g["face"],
-                  impactY=[-1.0, H + 1.0], impactP=[q, q], ctrlX=g["ctrl"][0], ctrlY=g["ctrl"][1],
-                  dispMax=0.01, nSteps=2, peakForce=q * H * b)
+                  structPlaneMode=plane_mode, structFixedLabels=[g["base"]], structImpactLabel=g["face"],
+                  structImpactY=[-1.0, H + 1.0], structImpactP=[q, q], structCtrlX=g["ctrl"][0], structCtrlY=g["ctrl"][1],
+                  structDispMax=0.01, structNSteps=2, structPeakForce=q * H * b)
     return sf.run_structure(tmp_path, p)
 
 
@@ -165,10 +165,10 @@ def test_cantilever_on_elastic_springs(tmp_path):
     (tmp_path / "fixed").mkdir()
     fixed = _cantilever(tmp_path / "fixed", 0)
     g = sf.cantilever_wall(tmp_path / "mesh.msh", height=H, t=t, lc=t / 4)
-    p = sf.params(g["regions"], [sf.material(0, E=30e9, nu=0.2, thickness=b)], planeMode=0,
-                  springLabels=[g["base"]], springKn=[kn], springKs=[ks], impactLabel=g["face"],
-                  impactY=[-1.0, H + 1.0], impactP=[q, q], ctrlX=g["ctrl"][0], ctrlY=g["ctrl"][1],
-                  dispMax=0.1, nSteps=2, peakForce=q * H * b)
+    p = sf.params(g["regions"], [sf.material(0, E=30e9, nu=0.2, thickness=b)], structPlaneMode=0,
+                  structSpringLabels=[g["base"]], structSpringKn=[kn], structSpringKs=[ks], structImpactLabel=g["face"],
+                  structImpactY=[-1.0, H + 1.0], structImpactP=[q, q], structCtrlX=g["ctrl"][0], structCtrlY=g["ctrl"][1],
+                  structDispMax=0.1, structNSteps=2, structPeakForce=q * H * b)
     r = sf.run_structure(tmp_path, p)
     theta = (q * b * H * H / 2) / (kn * b * t ** 3 / 12)
     u_s = q * b * H / (ks * b * t)
@@ -194,11 +194,11 @@ def test_moment_curvature_rectangular_section(tmp_path):
     L, h, E, nu, sy, b = 1.0, 0.2, 200e9, 0.3, 250e6, 0.1
     g = sf.bending_beam(tmp_path / "mesh.msh", length=L, h=h, block=h, lc=0.04)
     mats = [sf.material(1, E=E, nu=nu, sy=sy, thickness=b), sf.material(0, E=E, nu=nu, thickness=b)]
-    p = sf.params(g["regions"], mats, planeMode=0, rollerXLabels=[g["sym"]],
-                  springLabels=[g["sym"]], springKn=[0.0], springKs=[1e6],
-                  impactLabel=g["end"], impactY=[-h / 2, h / 2], impactP=[sy, -sy],
-                  ctrlX=L, ctrlY=h / 2, dispMax=-10.0, nSteps=12,
-                  cutX0=[L / 2], cutY0=[-h / 2], cutX1=[L / 2], cutY1=[h / 2])
+    p = sf.params(g["regions"], mats, structPlaneMode=0, structRollerXLabels=[g["sym"]],
+                  structSpringLabels=[g["sym"]], structSpringKn=[0.0], structSpringKs=[1e6],
+                  structImpactLabel=g["end"], structImpactY=[-h / 2, h / 2], structImpactP=[sy, -sy],
+                  structCtrlX=L, structCtrlY=h / 2, structDispMax=-10.0, structNSteps=12,
+                  structCutX0=[L / 2], structCutY0=[-h / 2], structCutX1=[L / 2], structCutY1=[h / 2])
     r = sf.run_structure(tmp_path, p)
     My = sf.section_My(sy, b, h)
     ky = 2 * sy / (E * h)
@@ -237,11 +237,11 @@ def test_thick_cylinder_limit_pressure(tmp_path):
     a peak force above capacity is classified as collapse."""
     a, b, E, nu, sy, p0 = 0.1, 0.2, 200e9, 0.3, 240e6, 100e6
     g = sf.quarter_cylinder(tmp_path / "mesh.msh", a=a, b=b, lc=0.0125)
-    p = sf.params(g["regions"], [sf.material(1, E=E, nu=nu, sy=sy)], planeMode=1,
-                  rollerXLabels=[g["xsym"]], rollerYLabels=[g["ysym"]], impactLabel=g["inner"],
-                  impactY=[-0.01, a + 0.01], impactP=[p0, p0], ctrlX=a, ctrlY=0.0,
-                  dispMax=-8.0, nSteps=20, capTol=0.01, stopAtCapacity=True,
-                  peakForce=1.2 * sf.thick_cylinder_limit(sy, a, b) * math.pi * a / 2)
+    p = sf.params(g["regions"], [sf.material(1, E=E, nu=nu, sy=sy)], structPlaneMode=1,
+                  structRollerXLabels=[g["xsym"]], structRollerYLabels=[g["ysym"]], structImpactLabel=g["inner"],
+                  structImpactY=[-0.01, a + 0.01], structImpactP=[p0, p0], structCtrlX=a, structCtrlY=0.0,
+                  structDispMax=-8.0, structNSteps=20, structCapTol=0.01, structStopAtCapacity=True,
+                  structPeakForce=1.2 * sf.thick_cylinder_limit(sy, a, b) * math.pi * a / 2)
     r = sf.run_structure(tmp_path, p)
     assert r["plane_mode"] == "plane_strain"
     p_lim = r["capacity_load_factor"] * p0
@@ -263,7 +263,7 @@ C, PHI = 1e6, 35.0
 _S, _C = math.sin(math.radians(PHI)), math.cos(math.radians(PHI))
 FC_MC, FT_MC = 2 * C * _C / (1 - _S), 2 * C * _C / (1 + _S)
 BLOCKS = [
-    # id, planeMode, material, dpMatch, sign (-1 compression, +1 tension), limit stress
+    # id, structPlaneMode, material, structDpMatch, sign (-1 compression, +1 tension), limit stress
     ("vm-plane-stress", 0, sf.material(1, E=10e9, nu=0.25, sy=10e6), 0, -1, 10e6),
     ("vm-plane-strain", 1, sf.material(1, E=10e9, nu=0.25, sy=10e6), 0, -1, 2 / math.sqrt(3) * 10e6),
     ("dp-plane-strain-match", 1, sf.material(2, E=10e9, nu=0.25, c=C, phi=PHI), 0, -1, FC_MC),
@@ -285,11 +285,11 @@ def test_uniaxial_block_limit_stress(tmp_path, case):
     gives zero lateral plastic flow and a singular plateau, see the docs.)"""
     _, mode, mat, match, sign, limit = case
     g = sf.block(tmp_path / "mesh.msh", lc=0.5)
-    p = sf.params(g["regions"], [mat], planeMode=mode, dpMatch=match,
-                  rollerXLabels=[g["left"]], rollerYLabels=[g["bottom"]], impactLabel=g["top"],
-                  impactY=[0.5, 1.5], impactP=[-sign * 1e6, -sign * 1e6],
-                  ctrlX=1.0, ctrlY=1.0, ctrlDirX=0.0, ctrlDirY=float(sign),
-                  dispMax=-5.0, nSteps=10)
+    p = sf.params(g["regions"], [mat], structPlaneMode=mode, structDpMatch=match,
+                  structRollerXLabels=[g["left"]], structRollerYLabels=[g["bottom"]], structImpactLabel=g["top"],
+                  structImpactY=[0.5, 1.5], structImpactP=[-sign * 1e6, -sign * 1e6],
+                  structCtrlX=1.0, structCtrlY=1.0, structCtrlDirX=0.0, structCtrlDirY=float(sign),
+                  structDispMax=-5.0, structNSteps=10)
     r = sf.run_structure(tmp_path, p)
     stress = r["capacity_load_factor"] * 1e6
     assert rel(stress, limit) < 0.005, (stress, limit)
@@ -304,11 +304,11 @@ def test_dead_load_is_kept_during_impact(tmp_path):
     (1 - 0.4) sigma_y * w * t (0.5 %); the vertical reaction includes the dead load."""
     sy, t = 10e6, 0.2
     g = sf.block(tmp_path / "mesh.msh", lc=0.5)
-    p = sf.params(g["regions"], [sf.material(1, E=10e9, nu=0.25, sy=sy, thickness=t)], planeMode=0,
-                  rollerXLabels=[g["left"]], rollerYLabels=[g["bottom"]], slabLabels=[g["top"]],
-                  slabLoads=[0.4 * sy], nDeadSteps=3, impactLabel=g["top"], impactY=[0.5, 1.5],
-                  impactP=[1e6, 1e6], ctrlX=1.0, ctrlY=1.0, ctrlDirX=0.0, ctrlDirY=-1.0,
-                  dispMax=-5.0, nSteps=5)
+    p = sf.params(g["regions"], [sf.material(1, E=10e9, nu=0.25, sy=sy, thickness=t)], structPlaneMode=0,
+                  structRollerXLabels=[g["left"]], structRollerYLabels=[g["bottom"]], structSlabLabels=[g["top"]],
+                  structSlabLoads=[0.4 * sy], structNDeadSteps=3, structImpactLabel=g["top"], structImpactY=[0.5, 1.5],
+                  structImpactP=[1e6, 1e6], structCtrlX=1.0, structCtrlY=1.0, structCtrlDirX=0.0, structCtrlDirY=-1.0,
+                  structDispMax=-5.0, structNSteps=5)
     r = sf.run_structure(tmp_path, p)
     expected = 0.6 * sy * g["w"] * t
     assert rel(r["first_yield_force"], expected) < 0.005
@@ -328,12 +328,12 @@ def _frame(workdir: Path, lc: float, peak=150e3):
     E, nu, sy, b = 30e9, 0.2, 20e6, 0.3
     g = sf.portal_frame(workdir / "mesh.msh", lc=lc)
     m = sf.material(1, E=E, nu=nu, rho=2500.0, sy=sy, thickness=b)
-    p = sf.params(g["regions"], [m, m, m], planeMode=0, gravity=9.81, fixedLabels=[g["base"]],
-                  slabLabels=[g["slab"]], slabLoads=[10e3], impactLabel=g["impact"],
-                  impactY=[g["hc"], g["hc"] + g["db"]], impactP=[1e5, 1e5],
-                  ctrlX=g["ctrl"][0], ctrlY=g["ctrl"][1], dispMax=-15.0, nSteps=20,
-                  capTol=0.02, stopAtCapacity=True, peakForce=peak,
-                  cutX0=[0.0], cutY0=[g["hc"] / 2], cutX1=[g["wc"]], cutY1=[g["hc"] / 2])
+    p = sf.params(g["regions"], [m, m, m], structPlaneMode=0, structGravity=9.81, structFixedLabels=[g["base"]],
+                  structSlabLabels=[g["slab"]], structSlabLoads=[10e3], structImpactLabel=g["impact"],
+                  structImpactY=[g["hc"], g["hc"] + g["db"]], structImpactP=[1e5, 1e5],
+                  structCtrlX=g["ctrl"][0], structCtrlY=g["ctrl"][1], structDispMax=-15.0, structNSteps=20,
+                  structCapTol=0.02, structStopAtCapacity=True, structPeakForce=peak,
+                  structCutX0=[0.0], structCutY0=[g["hc"] / 2], structCutX1=[g["wc"]], structCutY1=[g["hc"] / 2])
     r = sf.run_structure(workdir, p)
     return g, r, sy * b * g["wc"] ** 2 / g["hc"]   # sway mechanism 4 Mp / hc, Mp = sy b wc^2/4
 
@@ -398,8 +398,8 @@ def test_portal_frame_capacity_and_refinement(tmp_path):
 # ---------------------------------------------------------------------------------------------
 def test_missing_material_region_is_an_error(tmp_path):
     g = sf.block(tmp_path / "mesh.msh", lc=0.5)
-    p = sf.params([7], [sf.material(0)], rollerXLabels=[g["left"]], rollerYLabels=[g["bottom"]],
-                  impactLabel=g["top"], impactY=[0.5, 1.5], impactP=[1e6, 1e6],
-                  ctrlX=1.0, ctrlY=1.0, ctrlDirX=0.0, ctrlDirY=-1.0, dispMax=0.001, nSteps=1)
+    p = sf.params([7], [sf.material(0)], structRollerXLabels=[g["left"]], structRollerYLabels=[g["bottom"]],
+                  structImpactLabel=g["top"], structImpactY=[0.5, 1.5], structImpactP=[1e6, 1e6],
+                  structCtrlX=1.0, structCtrlY=1.0, structCtrlDirX=0.0, structCtrlDirY=-1.0, structDispMax=0.001, structNSteps=1)
     with pytest.raises(FreeFemRuntimeError, match="no material"):
         sf.run_structure(tmp_path, p)

@@ -175,8 +175,8 @@ def non_finite(obj, path: str = "") -> list[str]:
 SETTING_WORDS = ("time_step", "mesh_size", "move_fraction", "correction_limit", "time_limit",
                  "displacement_cap", "load_steps", "max_cutbacks", "newton_tolerance",
                  "yield_stress", "young_modulus", "thickness", "propDt", "propMeshSize",
-                 "propMoveFraction", "propCorrMaxTotal", "propWallTimeLimit", "dispMax",
-                 "nSteps", "maxCutbacks", "newtonTol", "matYield", "matE")
+                 "propMoveFraction", "propCorrMaxTotal", "propWallTimeLimit", "structDispMax",
+                 "structNSteps", "structMaxCutbacks", "structNewtonTol", "structMatYield", "structMatE")
 
 
 def names_a_setting(message: str) -> bool:
