@@ -233,19 +233,22 @@ def plot_force_history(case: Case, result: StageResult) -> Path:
     data = np.genfromtxt(result.folder / "force.csv", delimiter=",", names=True)
     fig_data = result.figures
     fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(data["t"], data["force"] / 1e3, lw=0.8, color="C0", label="pressure force")
-    ax.plot(data["t"], data["viscous"] / 1e3, lw=0.8, color="C2", label="viscous part")
+    # in kN/m, or N/m for a laboratory flume below 1 kN/m (as the report's tables)
+    small = np.nanmax(np.abs(data["force"]), initial=0.0) < 1e3
+    scale, unit = (1.0, "N/m") if small else (1e-3, "kN/m")
+    ax.plot(data["t"], data["force"] * scale, lw=0.8, color="C0", label="pressure force")
+    ax.plot(data["t"], data["viscous"] * scale, lw=0.8, color="C2", label="viscous part")
     window = case.section("propagation")["force_window"]
     if window > 0 and len(data) > 2:
         smooth = trailing_force_average(data["t"], data["force"], data["dt"], window)
-        ax.plot(data["t"], smooth / 1e3, color="C3", label=f"trailing average {window:g} s")
+        ax.plot(data["t"], smooth * scale, color="C3", label=f"trailing average {window:g} s")
     if fig_data.get("peak_time") is not None:
         ax.axvline(fig_data["peak_time"], color="grey", ls=":")
     ax.set_xlabel("time [s]")
-    ax.set_ylabel("impact force [kN per m of width]")
+    ax.set_ylabel(f"impact force [{unit.replace('/m', '')} per m of width]")
     peak = fig_data.get("peak_impact_force_windowed") or 0.0
-    ax.set_title(f"{case.name}: peak {peak / 1e3:.3g} kN/m (windowed), residual "
-                 f"{(fig_data.get('residual_force') or 0.0) / 1e3:.3g} kN/m")
+    ax.set_title(f"{case.name}: peak {peak * scale:.3g} {unit} (windowed), residual "
+                 f"{(fig_data.get('residual_force') or 0.0) * scale:.3g} {unit}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, result.folder / "force_history.png")

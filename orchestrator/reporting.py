@@ -353,10 +353,12 @@ def verdict_items(stages: dict[str, dict]) -> list[tuple[str, str, str]]:
             items.append(("capacity", force_text(st["capacity_per_width"]),
                           "force on the plateau of the capacity curve"))
         if st.get("capacity_demand_ratio") is not None:
-            items.append(("capacity / demand", format_number(st["capacity_demand_ratio"]),
-                          "below 1: the demand exceeds the capacity"))
+            ratio = st["capacity_demand_ratio"]
+            items.append(("capacity / demand", format_number(ratio, 3),
+                          "the capacity exceeds the demand" if ratio >= 1
+                          else "below 1: the demand exceeds the capacity"))
         if st.get("drift_ratio") is not None:
-            items.append(("drift", format_number(100 * st["drift_ratio"]) + " %",
+            items.append(("drift", format_number(100 * st["drift_ratio"], 3) + " %",
                           "roof displacement / building height at the demand"))
     if prop.get("arrival_time") is not None:
         items.append(("arrival time", format_number(prop["arrival_time"]) + " s",
@@ -385,12 +387,49 @@ def verdict_items(stages: dict[str, dict]) -> list[tuple[str, str, str]]:
     return items
 
 
+def numerical_caveats(stages: dict[str, dict]) -> list[str]:
+    """What the numbers of the finished stages hide, said beside the verdict: iterations that
+    went NaN or converged loosely, volume corrections, failed checks."""
+    out = []
+
+    def figures_of(stage: str) -> dict:
+        entry = stages.get(stage) or {}
+        return entry.get("figures") or {} if entry.get("status") == "done" else {}
+
+    st = figures_of("structure")
+    if st.get("nan_iterates"):
+        out.append(f"structure: {st['nan_iterates']} Newton iterates went NaN and were recovered "
+                   "by cutting the load step")
+    if st.get("loosely_converged_steps"):
+        out.append(f"structure: {st['loosely_converged_steps']} load steps converged only to the "
+                   "loose tolerance")
+    if st.get("local_iteration_failures"):
+        out.append(f"structure: {st['local_iteration_failures']} material-point updates did not "
+                   "converge")
+    prop = figures_of("propagation")
+    correction = prop.get("volume_correction_total")
+    if isinstance(correction, (int, float)) and abs(correction) >= 0.01:
+        out.append(f"propagation: the volume correction totals {100 * correction:.2g} % of the "
+                   "mass's area")
+    for stage in stages:
+        checks = figures_of(stage).get("checks")
+        if isinstance(checks, dict):
+            failed = [k for k, v in checks.items() if k != "ok" and v is False]
+            if failed:
+                out.append(f"{stage}: checks failed: {', '.join(failed)}")
+    return out
+
+
 def damage_badge(structure_figures: dict) -> str:
     cls = structure_figures.get("damage_class")
     if cls is None:
         return ""
     label = DAMAGE_LABELS.get(cls, "unknown class")
     state = structure_figures.get("damage_state") or ""
+    # the class's words once: "plastic (medium damage)" under "medium damage" says "plastic"
+    state = state.replace(f"({label})", "").strip()
+    if state.lower() in label.lower():
+        state = ""
     return (f'<div class="badge {DAMAGE_CSS.get(cls, "")}"><span class="cls">damage class '
             f'{esc(cls)}</span><span class="label">{esc(label)}</span>'
             + (f'<span class="state">{esc(state)}</span>' if state else "") + "</div>")
@@ -594,6 +633,7 @@ span.muted.status { background:#eceff3; }
 .verdict h2 { border:0; padding:0; margin:0 0 10px; }
 .verdict .row { display:grid; grid-template-columns:repeat(auto-fill, minmax(190px, 1fr));
                 gap:12px; }
+.caveat { color:#8a4b00; font-size:14px; margin:8px 0 0; }
 .badge { grid-column:span 2; display:flex; flex-direction:column; justify-content:center;
          padding:10px 18px; border-radius:6px; color:#fff; }
 .badge .cls { font-size:13px; text-transform:uppercase; letter-spacing:.05em; opacity:.9; }
@@ -716,6 +756,14 @@ def render_report(run_dir: Path, output: Path | None = None) -> tuple[str, list[
     if not structure_figs:
         verdict_body += ('<p class="muted">No damage class: the structure stage did not run or '
                          'did not finish in this run folder.</p>')
+    if summary.get("overrides"):
+        verdict_body += ('<p class="caveat">Run with settings changed from the case file: '
+                         + ", ".join(f"<code>{esc(o)}</code>" for o in summary["overrides"])
+                         + " (see the case file below).</p>")
+    caveats = numerical_caveats(entries)
+    if caveats:
+        verdict_body += ('<ul class="caveat">' + "".join(f"<li>{esc(c)}</li>" for c in caveats)
+                         + "</ul>")
 
     warnings = all_warnings({"stages": entries, "warnings": summary.get("warnings")}, order)
     warn_html = (render_warnings(warnings) if warnings else

@@ -305,3 +305,25 @@ def test_the_pipeline_records_the_overrides(tmp_path):
     assert summary["overrides"] == ["seepage.recharge=3e-7"]
     assert json.loads((tmp_path / "demo" / "summary.json").read_text())["overrides"] == \
         ["seepage.recharge=3e-7"]
+
+
+def test_the_verdict_reads_right_at_a_glance(full_run):
+    """Issue 22's report findings: the class's words once, the capacity/demand note that fits
+    the value, three digits of drift, the run's changed settings and hidden numerical trouble
+    beside the verdict."""
+    summary = json.loads((full_run / "summary.json").read_text())
+    st = summary["stages"]["structure"]["figures"]
+    st.update(damage_class=1, damage_state="plastic (medium damage)", capacity_demand_ratio=1.7312,
+              drift_ratio=0.0004315, nan_iterates=14, loosely_converged_steps=2)
+    summary["overrides"] = ["structure.mesh_size=0.3"]
+    (full_run / "summary.json").write_text(json.dumps(summary))
+    page, _ = report.render_report(full_run)
+    verdict = page[page.index('id="verdict"'):page.index('id="stage-')]
+    assert verdict.count("medium damage") == 1 and ">plastic<" in verdict
+    assert "1.73<" in verdict and "the capacity exceeds the demand" in verdict
+    assert "below 1" not in verdict
+    assert "0.0432 %" in verdict
+    assert "structure.mesh_size=0.3" in verdict
+    assert "14 Newton iterates went NaN" in verdict and "2 load steps converged only" in verdict
+    structure = page[page.index('id="stage-structure"'):]
+    assert "Newton iterates that went NaN" in structure
