@@ -28,7 +28,7 @@ demo: setup
 	$(BIN)/slidepm report runs/demo-scene
 
 test: setup
-	$(BIN)/python -m pytest -q --durations=15
+	$(BIN)/python -m pytest -q -n auto --durations=15
 
 # a loop of minutes while working: unit, validation and robustness tests, and one small case per
 # stage (the default suite is `make test`)
@@ -40,7 +40,7 @@ QUICK := tests/test_case_validation.py tests/robustness tests/test_coupling.py t
 	tests/test_propagation_energy.py::test_collapsing_column_keeps_its_energy_and_its_front_speed \
 	tests/test_structure_solver.py::test_elastic_cantilever_wall_timoshenko
 test-quick: setup
-	$(BIN)/python -m pytest -q $(QUICK)
+	$(BIN)/python -m pytest -q -n auto $(QUICK)
 
 test-slow: setup
 	$(BIN)/python -m pytest -q -m slow

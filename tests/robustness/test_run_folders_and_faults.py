@@ -324,6 +324,8 @@ def test_a_summary_that_is_a_list_is_replaced_not_a_traceback(tmp_path, monkeypa
 
 
 def test_a_read_only_out_is_a_message(tmp_path):
+    if os.geteuid() == 0:
+        pytest.skip("root writes anywhere (the run would simply succeed)")
     out = tmp_path / "ro"
     out.mkdir()
     out.chmod(0o500)
@@ -331,8 +333,6 @@ def test_a_read_only_out_is_a_message(tmp_path):
         proc = slidepm("run", "fictive-building", "--out", str(out / "sub"))
     finally:
         out.chmod(0o700)
-    if os.geteuid() == 0:
-        pytest.skip("root writes anywhere")
     assert proc.returncode == 2 and "writable --out" in proc.stderr
 
 
