@@ -462,12 +462,9 @@ SCHEMA: dict[str, Section] = {
                                   "-dt det(grad v) of the last step, which cancels the area "
                                   "drift of the explicit vertex move (second order per step), "
                                   "and close a pinch of the free surface in the outline instead "
-                                  "of re-triangulating it. Its error at a 0.02 s step is that "
-                                  "of 0.005 s without it on the demo scene. Off, the move's "
-                                  "drift (-1 % on the flumes) offsets part of the contact "
-                                  "corrections; with corner_hold too all five flumes keep "
-                                  "their corrections within 1.1 % of the area "
-                                  "(docs/propagation-solver.md).",
+                                  "of re-triangulating it. Off, the move's area drift offsets "
+                                  "part of the contact corrections (measured in "
+                                  "docs/decisions/0004-area-predictor-and-held-corners.md).",
                                   default=True),
             "carry_bubble": Key("bool", "Keep the bubble part of the P1b velocity from one step "
                                 "to the next while the mesh keeps its triangles, so that the "
@@ -495,11 +492,10 @@ SCHEMA: dict[str, Section] = {
                                "lines (where they meet at more than 20 deg; velocity 0, as "
                                "v.n = 0 on both lines demands), stop a node sliding along "
                                "a line past it at the corner, and merge the nodes that crowd "
-                               "it. Keeps the corner filled: on cases/flume-45 1 inner-corner "
-                               "fill instead of 9, and the contact corrections move 0.9 % "
-                               "of the area instead of 2.5 %; the corner node's stagnation "
-                               "delays the front passing it a little (arrival +4.1 %; "
-                               "docs/propagation-solver.md).",
+                               "it. Keeps the corner filled, so fewer contact corrections; "
+                               "the corner node's stagnation delays the front passing it a "
+                               "little (measured in "
+                               "docs/decisions/0004-area-predictor-and-held-corners.md).",
                                default=True),
             "force_window": Key("float", "Width of the moving average for the windowed peak "
                                 "force (so that a remeshing spike is not taken for the peak).",
