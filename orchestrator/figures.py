@@ -18,7 +18,8 @@ from .stages.base import StageResult  # noqa: E402
 
 
 def _save(fig, path: Path, dpi: int = 120) -> Path:
-    fig.tight_layout()
+    if fig.get_layout_engine() is None:   # a figure with a shared colour bar lays itself out
+        fig.tight_layout()
     fig.savefig(path, dpi=dpi)
     plt.close(fig)
     return path
@@ -122,14 +123,33 @@ def plot_capacity_curve(case: Case, result: StageResult) -> Path:
     force = np.asarray(fig_data["force"], float) / width / 1e3
     disp = np.asarray(fig_data["displacement"], float) * 1e3
     fig, ax = plt.subplots(figsize=(6.5, 4.5))
-    colour = {0: "green", 1: "gold", 2: "red"}.get(fig_data.get("damage_class"), "k")
+    colour = {0: "darkgreen", 1: "darkorange", 2: "darkred"}.get(fig_data.get("damage_class"), "k")
     ax.plot(disp, force, "-o", ms=2.5, color=colour, label="impact force - roof displacement")
+    # the damage classes as bands of the demand: below the structural yield little or no
+    # damage (0), up to the capacity medium (1), above it considerable (2)
+    top = max(force.max(initial=0.0), (fig_data.get("peak_force") or 0.0) / width / 1e3) * 1.15
+    yield_kn = (fig_data.get("structural_yield_force") or 0.0) / width / 1e3
+    capacity_kn = (fig_data.get("capacity") or 0.0) / width / 1e3
+    if yield_kn > 0:
+        bands = [(0.0, yield_kn, "green", "class 0: elastic")]
+        if capacity_kn > yield_kn:
+            bands += [(yield_kn, capacity_kn, "gold", "class 1: plastic"),
+                      (capacity_kn, max(top, capacity_kn * 1.1), "red", "class 2: collapse")]
+        else:
+            bands += [(yield_kn, max(top, yield_kn * 1.1), "gold", "class 1 or 2")]
+        for low, high, band_colour, band_label in bands:
+            ax.axhspan(low, high, color=band_colour, alpha=0.08, lw=0, label=band_label)
+        ax.axhline(yield_kn, color="darkgreen", ls="-.", lw=1,
+                   label=f"structural yield {yield_kn:.3g} kN/m")
+    if capacity_kn > 0:
+        ax.axhline(capacity_kn, color="darkred", ls="-.", lw=1,
+                   label=f"capacity {capacity_kn:.3g} kN/m")
     if fig_data.get("peak_force"):
         ax.axhline(fig_data["peak_force"] / width / 1e3, color="k", ls="--",
-                   label=f"peak impact force {fig_data['peak_force'] / width / 1e3:.3g} kN/m")
+                   label=f"demand (peak impact force) {fig_data['peak_force'] / width / 1e3:.3g} kN/m")
     if fig_data.get("first_yield_force") is not None:
         ax.axhline(fig_data["first_yield_force"] / width / 1e3, color="grey", ls=":",
-                   label="first yield")
+                   label="first yield (a material point)")
     ax.set_xlabel("roof displacement [mm]")
     ax.set_ylabel("impact force [kN per m of width]")
     ax.set_title(f"{case.name}: {fig_data.get('damage_state', '')}")
@@ -289,19 +309,24 @@ def plot_flow_snapshots(case: Case, result: StageResult) -> Path | None:
     if not entries:
         return None
     picks = [entries[int(round(i))] for i in np.linspace(0, len(entries) - 1, min(4, len(entries)))]
-    fig, axes = plt.subplots(1, len(picks), figsize=(3.6 * len(picks), 3.6), sharex=True, sharey=True)
+    fig, axes = plt.subplots(1, len(picks), figsize=(3.6 * len(picks) + 1.0, 3.6), sharex=True,
+                             sharey=True, layout="constrained")
     axes = np.atleast_1d(axes)
-    for ax, (t, name) in zip(axes, picks):
-        mesh = meshio.read(result.folder / name)
+    meshes = [meshio.read(result.folder / name) for _, name in picks]
+    speeds = [np.linalg.norm(np.asarray(m.point_data["velocity"])[:, :2], axis=1) for m in meshes]
+    top = max(max((s.max(initial=0.0) for s in speeds), default=0.0), 1e-12)
+    for ax, (t, _), mesh, speed in zip(axes, picks, meshes, speeds):
         tris = np.vstack([c.data for c in mesh.cells if c.type == "triangle"])
-        speed = np.linalg.norm(np.asarray(mesh.point_data["velocity"])[:, :2], axis=1)
         tri = mtri.Triangulation(mesh.points[:, 0], mesh.points[:, 1], tris)
-        ax.tripcolor(tri, speed, shading="gouraud", cmap="viridis")
+        shading = ax.tripcolor(tri, speed, shading="gouraud", cmap="viridis", vmin=0.0, vmax=top)
         ax.triplot(tri, color="w", lw=0.2)
         _lines(ax, case, result)
         ax.set_title(f"t = {float(t):.2f} s", fontsize=9)
+        ax.set_xlabel("x [m]")
         ax.set_aspect("equal")
-    fig.suptitle(f"{case.name}: flow (colour: speed)", fontsize=10)
+    axes[0].set_ylabel("y [m]")
+    fig.colorbar(shading, ax=list(axes), label="speed [m/s]", shrink=0.8)
+    fig.suptitle(f"{case.name}: the flowing mass", fontsize=10)
     return _save(fig, result.folder / "flow_snapshots.png", dpi=110)
 
 

@@ -1,0 +1,52 @@
+"""The figures carry what an engineer reads off them: the class bands and the structural yield
+and capacity on the capacity curve, a speed colour bar with its unit and axis units on the flow
+snapshots."""
+from __future__ import annotations
+
+import shutil
+from types import SimpleNamespace
+
+import pytest
+
+from orchestrator import figures
+from orchestrator.stages.base import StageResult
+
+from conftest import ROOT
+
+
+@pytest.fixture
+def drawn(monkeypatch):
+    """The figure objects the plotters draw, kept instead of closed."""
+    kept = []
+
+    def keep(fig, path, dpi=120):
+        fig.savefig(path, dpi=40)
+        kept.append(fig)
+        return path
+
+    monkeypatch.setattr(figures, "_save", keep)
+    return kept
+
+
+def test_capacity_curve_shows_the_class_bands_and_both_forces(tmp_path, drawn):
+    result = StageResult("structure", tmp_path, {
+        "force": [0.0, 40e3, 80e3, 100e3, 104e3], "displacement": [0, 1e-3, 3e-3, 8e-3, 20e-3],
+        "loaded_width": 1.0, "peak_force": 90e3, "structural_yield_force": 70e3,
+        "capacity": 104e3, "first_yield_force": 35e3, "damage_class": 1,
+        "damage_state": "plastic (medium damage)"})
+    assert figures.plot_capacity_curve(SimpleNamespace(name="wall"), result).is_file()
+    labels = [t.get_text() for t in drawn[0].axes[0].get_legend().get_texts()]
+    for words in ("class 0: elastic", "class 1: plastic", "class 2: collapse",
+                  "structural yield 70 kN/m", "capacity 104 kN/m",
+                  "demand (peak impact force) 90 kN/m"):
+        assert any(words in label for label in labels), (words, labels)
+
+
+def test_flow_snapshots_have_a_speed_colour_bar_and_axis_units(tmp_path, drawn):
+    shutil.copy(ROOT / "tests" / "data" / "fields" / "propagation.vtu", tmp_path / "flow_0000.vtu")
+    (tmp_path / "flow.pvd").write_text('<DataSet timestep="0.05" part="0" file="flow_0000.vtu"/>')
+    result = StageResult("propagation", tmp_path, {"boundary_lines": [((-2, 2), (0, 0), False)]})
+    assert figures.plot_flow_snapshots(SimpleNamespace(name="flume"), result).is_file()
+    fig = drawn[0]
+    assert any(ax.get_ylabel() == "speed [m/s]" for ax in fig.axes)  # the colour bar
+    assert fig.axes[0].get_xlabel() == "x [m]" and fig.axes[0].get_ylabel() == "y [m]"
