@@ -190,19 +190,32 @@ def plot_section_forces(case: Case, result: StageResult) -> Path | None:
         return None
     width = fig_data.get("loaded_width") or 1.0
     force = np.asarray(fig_data["force"], float) / width / 1e3
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), sharey=True)
+    fig, axes = plt.subplots(1, 3, figsize=(11.5, 3.8), sharey=True, layout="constrained")
     names = [s["name"] or f"cut {i}" for i, s in enumerate(case.section("structure")["sections"])]
+    # the cuts of the moment diagrams follow the named sections, member by member: each is
+    # coloured by its position along its member (a colour bar), so a curve can be told apart
+    positions = [(d.get("member", ""), pos) for d in fig_data.get("member_diagrams") or []
+                 for pos in d.get("position", [])]
+    longest = max((pos for _, pos in positions), default=1.0) or 1.0
+    along = plt.get_cmap("viridis")
     for c in range(n):
         for ax, key, unit in zip(axes, ("M", "N", "V"), ("kNm", "kN", "kN")):
             values = np.asarray(fig_data.get(f"cut{c}_{key}", []), float) / 1e3
             if len(values) == len(force) and c < len(names):
-                ax.plot(values, force, label=names[c])
-            elif len(values) == len(force):  # a cut of a moment diagram: one grey legend entry
-                ax.plot(values, force, color="0.75", lw=0.6, zorder=0,
-                        label="moment-diagram cuts" if c == len(names) else None)
+                ax.plot(values, force, color="k", lw=1.4, label=names[c])
+            elif len(values) == len(force):
+                k = c - len(names)
+                where = positions[k][1] / longest if k < len(positions) else 0.0
+                ax.plot(values, force, color=along(where), lw=0.7, zorder=0)
             ax.set_xlabel(f"{key} [{unit}]")
     axes[0].set_ylabel("impact force [kN per m of width]")
-    axes[0].legend(fontsize=7)
+    if names:
+        axes[0].legend(fontsize=7)
+    if positions:
+        members = sorted({m for m, _ in positions})
+        scale = plt.cm.ScalarMappable(cmap=along, norm=plt.Normalize(0.0, longest))
+        fig.colorbar(scale, ax=list(axes), shrink=0.85,
+                     label=f"cut position along {', '.join(members)} [m]")
     for ax in axes:
         ax.grid(alpha=0.3)
     fig.suptitle(f"{case.name}: section forces along the load history")

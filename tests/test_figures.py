@@ -50,3 +50,22 @@ def test_flow_snapshots_have_a_speed_colour_bar_and_axis_units(tmp_path, drawn):
     fig = drawn[0]
     assert any(ax.get_ylabel() == "speed [m/s]" for ax in fig.axes)  # the colour bar
     assert fig.axes[0].get_xlabel() == "x [m]" and fig.axes[0].get_ylabel() == "y [m]"
+
+
+def test_section_force_curves_are_told_apart(tmp_path, drawn):
+    """Named sections in the legend; the moment diagram's cuts coloured by their position along
+    the member, with a colour bar saying so (they were unlabelled grey lines)."""
+    force = [0.0, 50e3, 100e3]
+    data = {"force": force, "loaded_width": 1.0, "n_cuts": 3,
+            "member_diagrams": [{"member": "uphill wall", "position": [0.5, 1.5]}]}
+    for c in range(3):
+        for key in "MNV":
+            data[f"cut{c}_{key}"] = [0.0, 1e3 * (c + 1), 2e3 * (c + 1)]
+    case = SimpleNamespace(name="shed", section=lambda _: {"sections": [{"name": "base"}]})
+    assert figures.plot_section_forces(case, StageResult("structure", tmp_path, data)).is_file()
+    fig = drawn[0]
+    assert [t.get_text() for t in fig.axes[0].get_legend().get_texts()] == ["base"]
+    assert any("cut position along uphill wall [m]" in ax.get_ylabel() for ax in fig.axes)
+    colours = {tuple(line.get_color()) if not isinstance(line.get_color(), str) else line.get_color()
+               for line in fig.axes[0].get_lines()}
+    assert len(colours) == 3   # the section in black, two cuts in two colours
