@@ -367,13 +367,19 @@ SCHEMA: dict[str, Section] = {
     "seepage": Section(
         "Steady seepage: the groundwater table and the Darcy solver.",
         {
+            "groundwater": Key("bool", "false: a dry slope, no groundwater: no seepage solve and "
+                               "no pore pressure (the case lists no seepage stage, and the slope "
+                               "uses analysis = \"strength_reduction\"; the table keys are not "
+                               "read).", default=True),
             "table_depth": Key("float", "Depth of the groundwater table below the ground surface "
                                "at both model sides (used where table_left/right are not given).",
                                unit="m", default=5.0, low=0.0),
             "table_left": Key("float", "Water table elevation at the left side; overrides "
-                              "table_depth there.", unit="m", optional=True),
+                              "table_depth there. The slope's water rise starts from the two "
+                              "side levels and raises both by the same amount.", unit="m",
+                              optional=True),
             "table_right": Key("float", "Water table elevation at the right side; overrides "
-                               "table_depth there.", unit="m", optional=True),
+                               "table_depth there (see table_left).", unit="m", optional=True),
             "recharge": Key("float", "Infiltration rate on the ground surface (flux per unit "
                             "length of surface).", unit="m/s", default=0.0, low=0.0, high=1.0e-2),
             "kr_min": Key("float", "Relative conductivity of dry soil (floor of the unsaturated "
@@ -1224,7 +1230,18 @@ def _check_cross_keys(data: dict, fname: str, problems: list[Problem]) -> None:
                                 cal["target_peak_force"], "is given together with target_arrival",
                                 "calibrate on one figure: remove target_arrival or "
                                 "target_peak_force"))
-    if "seepage" in stages or "slope" in stages:
+    dry = not data["seepage"]["groundwater"]
+    if dry and "seepage" in stages:
+        problems.append(Problem(fname, "case.stages", stages, "lists the seepage stage of a dry "
+                                "slope (seepage.groundwater = false)",
+                                "remove \"seepage\" from case.stages, or set "
+                                "seepage.groundwater = true"))
+    if dry and "slope" in stages and data["slope"]["analysis"] == "water_rise":
+        problems.append(Problem(fname, "slope.analysis", "water_rise", "raises a water table, "
+                                "but the slope is dry (seepage.groundwater = false)",
+                                'use analysis = "strength_reduction", or set '
+                                "seepage.groundwater = true"))
+    if ("seepage" in stages or "slope" in stages) and not dry:
         outline = slope_outline(data)
         xmin, _, xmax, _ = outline.bounds
         left, right = table_levels(data)

@@ -53,6 +53,7 @@ def slope_params(layers: Iterable[Mapping], **overrides) -> dict:
         "slopePoreMode": 1,
         "slopePoreFactor": 1.0,
         "slopeWaterDepthStart": 1.0e3,
+        "slopeTableGiven": False,
         "slopeWaterDepthStep": 1.0,
         "slopeWaterDepthTol": 0.05,
         "slopeSrfStart": 1.0,
@@ -77,6 +78,8 @@ def slope_params(layers: Iterable[Mapping], **overrides) -> dict:
         "seepRecharge": 0.0,
         "seepMaxIter": 60,
         "seepTol": 1.0e-6,
+        "seepTableLeft": 0.0,      # m, read only with slopeTableGiven
+        "seepTableRight": 0.0,
     }
     unknown = set(overrides) - set(p)
     if unknown:

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, MultiLineString, Point, Polygon
 
-from orchestrator.case import load_case, slope_outline
+from orchestrator.case import CaseError, load_case, slope_outline
 from orchestrator.stages import slope
 
 from conftest import CASES, triangle_sizes
@@ -69,3 +69,44 @@ def test_adaptive_pass_refines_along_the_failure_surface(tmp_path):
     distance = np.array([lines.distance(Point(c)) for c in centroids])
     assert np.median(longest[distance < 1.0]) < 1.3 * 1.0
     assert np.median(longest[distance > 8.0]) > 2.0
+
+
+def test_the_water_rise_starts_from_the_given_side_tables(tmp_path):
+    """seepage.table_left/right (issue 20: validated but ignored by the slope stage): the rise
+    starts from those levels and raises both equally. Given as the levels table_depth makes,
+    they give its critical depth; with the crest side's 2 m higher, the tables keep that offset
+    up to failure and the search starts at the smaller depth below the ground (6 m)."""
+    base = ["slope.mesh_size=3.0", "slope.water_rise_tolerance=0.05"]
+    path = CASES / "slope-2to1" / "case.toml"
+    runs = {}
+    for name, extra in (("depth", []), ("same levels", ["seepage.table_left=-8.0",
+                                                         "seepage.table_right=2.0"]),
+                        ("right higher", ["seepage.table_left=-8.0", "seepage.table_right=4.0"])):
+        case = load_case(path, base + extra)
+        runs[name] = slope.run(case, tmp_path / name.replace(" ", "_")).figures
+    depth, same, higher = runs["depth"], runs["same levels"], runs["right higher"]
+    assert depth["failed"] and same["failed"] and higher["failed"]
+    assert same["critical_water_depth"] == pytest.approx(depth["critical_water_depth"], abs=1e-6)
+    offset = lambda f: f["critical_table_right_converged"] - f["critical_table_left_converged"]
+    assert offset(depth) == pytest.approx(10.0, abs=1e-9)   # ground 0 m left, 10 m right
+    assert offset(higher) == pytest.approx(12.0, abs=1e-9)
+    assert higher["water_depth_start"] == pytest.approx(6.0)
+    # the crest side's table 2 m higher: the slope fails with less rise left to the ground
+    assert higher["critical_water_depth"] > depth["critical_water_depth"] - 2.0
+
+
+def test_a_dry_slope_needs_no_seepage(tmp_path):
+    """seepage.groundwater = false (issue 20): no seepage solve, no pore pressure, a factor of
+    safety above the wet one; a dry case asking for a water rise or a seepage stage is told."""
+    path = CASES / "slope-2to1" / "case.toml"
+    base = ["slope.mesh_size=3.0", 'slope.analysis="strength_reduction"', "slope.srf_tolerance=0.02",
+            'case.stages=["slope"]']
+    dry = slope.run(load_case(path, base + ["seepage.groundwater=false"]), tmp_path / "dry").figures
+    wet = slope.run(load_case(path, base + ["seepage.table_depth=3.0"]), tmp_path / "wet").figures
+    assert all(n == 0 for n in dry["step_seepage_iterations"])
+    assert any(n > 0 for n in wet["step_seepage_iterations"])
+    assert dry["factor_of_safety"] > wet["factor_of_safety"]
+    with pytest.raises(CaseError) as info:
+        load_case(path, ["seepage.groundwater=false"])
+    text = str(info.value)
+    assert "slope.analysis" in text and "case.stages" in text

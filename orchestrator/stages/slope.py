@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import freefem, geometry, meshing
-from ..case import Case, slope_outline
+from ..case import Case, slope_outline, table_levels
 from ..slope_model import mesh_slope, seepage_params
 from .base import StageResult, read_result_json
 
@@ -33,6 +33,25 @@ SCRIPT = "slope.edp"
 MODES = {"water_rise": 0, "strength_reduction": 1}
 INITIAL = {"gravity": 0, "k0": 1}
 REFERENCE_PERCENTILE = 99.0  # relative thresholds refer to this percentile of the nodal jumps
+
+
+def water_rise_start(case: Case) -> dict:
+    """Where the water rise (and the strength reduction's table) starts: table_depth below the
+    ground at both sides, or the seepage's own table_left/right when given, raised equally;
+    the search's depth is then the smaller of their depths below the ground [m]."""
+    seep = case.section("seepage")
+    if not seep["groundwater"]:
+        # dry: the prescribed pore pressure (slopePoreMode 1) with a factor 0, no seepage solve
+        return {"slopeTableGiven": False, "slopeWaterDepthStart": float(seep["table_depth"]),
+                "slopePoreMode": 1, "slopePoreFactor": 0.0}
+    if seep.get("table_left") is None and seep.get("table_right") is None:
+        return {"slopeTableGiven": False, "slopeWaterDepthStart": float(seep["table_depth"])}
+    outline = slope_outline(case.data)
+    xmin, _, xmax, _ = outline.bounds
+    left, right = table_levels(case.data)
+    depth = min(geometry.surface_elevation_at(outline, xmin) - left,
+                geometry.surface_elevation_at(outline, xmax) - right)
+    return {"slopeTableGiven": True, "slopeWaterDepthStart": float(max(depth, 0.0))}
 
 
 def slope_params(case: Case) -> dict:
@@ -60,7 +79,7 @@ def slope_params(case: Case) -> dict:
         "slopePeriodic": False,
         "slopePoreMode": 0,
         "slopePoreFactor": 1.0,
-        "slopeWaterDepthStart": float(case.section("seepage")["table_depth"]),
+        **water_rise_start(case),
         "slopeWaterDepthStep": float(slope["water_rise_step"]),
         "slopeWaterDepthTol": float(slope["water_rise_tolerance"]),
         "slopeSrfStart": float(slope["srf_start"]),
