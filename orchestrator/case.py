@@ -1211,8 +1211,12 @@ def _check_geometry(data: dict, fname: str, problems: list[Problem]) -> None:
         edge = union.intersection(LineString([(x, union.bounds[1] - 1), (x, union.bounds[3] + 1)]))
         if edge.length <= 0:
             problems.append(Problem(fname, "slope.layers", _MISSING,
-                                    f"the model has no vertical {side} side at x = {x:g} m",
-                                    f"close the model with a vertical edge at its {side} end"))
+                                    f"the model has no vertical {side} side at x = {x:g} m (a "
+                                    f"toe or crest at the model's corner)",
+                                    f"extend the ground beyond that corner by a level stretch "
+                                    f"about as long as the slope is high, and close the model "
+                                    f"there with a vertical {side} side (the sides carry the "
+                                    f"water table and the rollers)"))
 
 
 def _check_cross_keys(data: dict, fname: str, problems: list[Problem]) -> None:

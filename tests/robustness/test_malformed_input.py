@@ -83,6 +83,8 @@ CASES_BAD = [
                                                  "mass = [[-1.272792, 1.272792], [-1.06066, 1.06066]]"), [], "mass"),
     ("flume: bingham missing arrival", FLUME.replace("arrival_time = 1.0             # s\n", ""), [], "arrival_time"),
     ("flume: unknown remesh", FLUME.replace("move_fraction = 0.15", 'move_fraction = 0.15\nremesh = "always"'), [], "remesh"),
+    ("toe at the model's corner", '[case]\nstages = ["slope"]\n[slope]\nanalysis = "strength_reduction"\n'
+     '[[slope.layers]]\npolygon = [[0, 0], [20, 0], [40, 10], [0, 10]]\n', [], "extend the ground beyond that corner"),
     ("slope without layers", '[case]\nstages = ["seepage", "slope"]\n[slope]\nmesh_size = 1.0\n', [], "layers"),
     ("demo: unknown slope key", DEMO.replace("[slope]", "[slope]\nmesh_siz = 1.0", 1), [], "mesh_siz"),
     ("cohesionless Drucker-Prager member", BUILDING.replace('model = "von_mises"', 'model = "drucker_prager"\ncohesion = 0.0\nfriction_angle = 30.0'),
