@@ -27,3 +27,20 @@ def rectangular_dam(tmp_path: Path, length: float, height: float, h1: float, h2:
     case = make_case(tmp_path, [layer], mesh_size,
                      {"table_left": h1, "table_right": h2, "kr_min": 1e-6, **keys})
     return seepage.run(case, tmp_path / f"dam_{mesh_size:g}")
+
+
+#: A case file of the Dupuit dam above: 10 m x 6 m, heads 5 and 1 m, seepage stage only (the
+#: cheapest real case, for command-line and study tests).
+DAM_CASE = """
+[case]
+stages = ["seepage"]
+[slope]
+mesh_size = 1.0
+[[slope.layers]]
+polygon = [[0, 0], [10, 0], [10, 6], [0, 6]]
+conductivity = 1e-5
+[seepage]
+table_left = 5.0
+table_right = 1.0
+kr_min = 1e-6
+"""

@@ -9,6 +9,7 @@ from pathlib import Path
 import meshio
 
 from conftest import DATA
+from seepage_fixtures import DAM_CASE as DAM
 
 
 def slidepm(*args, cwd=None):
@@ -103,21 +104,6 @@ def test_a_stage_whose_input_stage_never_ran_says_so(tmp_path):
     proc = slidepm("run", str(case), "--out", str(tmp_path / "runs"), "--stages", "structure")
     assert proc.returncode == 3 and "Traceback" not in proc.stderr
     assert "comes from the propagation stage" in proc.stderr
-
-
-DAM = """
-[case]
-stages = ["seepage"]
-[slope]
-mesh_size = 1.0
-[[slope.layers]]
-polygon = [[0, 0], [10, 0], [10, 6], [0, 6]]
-conductivity = 1e-5
-[seepage]
-table_left = 5.0
-table_right = 1.0
-kr_min = 1e-6
-"""
 
 
 def test_quiet_and_verbose(tmp_path):

@@ -8,6 +8,7 @@ import sys
 import pytest
 
 from orchestrator import studies as study
+from seepage_fixtures import DAM_CASE as DAM
 
 
 def test_richardson_recovers_value_and_order_of_a_power_law():
@@ -93,21 +94,6 @@ def test_the_finest_run_is_the_one_with_the_smallest_local_size(key):
             for i, (h, a) in enumerate([(0.6, 91.3), (0.3, 87.9)])]
     e = study.estimate_errors(runs)["slope.triggered_area"]
     assert e["method"] == "finest run" and e["reference"] == 87.9
-
-
-DAM = """
-[case]
-stages = ["seepage"]
-[slope]
-mesh_size = 1.0
-[[slope.layers]]
-polygon = [[0, 0], [10, 0], [10, 6], [0, 6]]
-conductivity = 1e-5
-[seepage]
-table_left = 5.0
-table_right = 1.0
-kr_min = 1e-6
-"""
 
 
 def test_study_on_the_dupuit_dam_extrapolates_towards_the_exact_discharge(tmp_path):
