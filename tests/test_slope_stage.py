@@ -110,3 +110,21 @@ def test_a_dry_slope_needs_no_seepage(tmp_path):
         load_case(path, ["seepage.groundwater=false"])
     text = str(info.value)
     assert "slope.analysis" in text and "case.stages" in text
+
+
+def test_a_stalled_newton_is_not_taken_silently_for_a_mechanism():
+    """Issue 20: at the default tolerance a fine mesh's Newton residual cycles around 1e-5 to
+    3e-4 with displacement increments of 1e-4 m until the iteration cap, and the search counted
+    that as failure. Such a step is named in a warning with the settings to change; a real
+    mechanism (increments of metres) is not."""
+    keys = {"diverge_displacement": 10.0}
+    stalled = {"max_iterations": 60, "step_value": [1.0, 1.2], "step_converged": [1, 0],
+               "step_iterations": [12, 60], "step_max_displacement_increment": [0.02, 1.1e-4],
+               "step_residual": [1e-9, 3e-4]}
+    warning, = slope.stalled_steps_warning(stalled, keys)
+    assert "stalled Newton" in warning and "1.2 (60 iterations" in warning
+    assert "slope.tolerance = 1e-4" in warning
+    mechanism = dict(stalled, step_max_displacement_increment=[0.02, 11.7], step_residual=[1e-9, 3.3])
+    assert slope.stalled_steps_warning(mechanism, keys) == []
+    short = dict(stalled, step_iterations=[12, 31])    # stopped before the cap: a divergence
+    assert slope.stalled_steps_warning(short, keys) == []

@@ -136,6 +136,31 @@ def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
     return out
 
 
+def stalled_steps_warning(raw: dict, slope_keys: dict) -> list[str]:
+    """A warning when a step that counted as failed looks like a stalled Newton iteration, not a
+    mechanism: it used every iteration while its displacement increment stayed small (below a
+    hundredth of slope.diverge_displacement) and its residual moderate (below 1e-2). Such a
+    'failure' is a tolerance problem, and the factor of safety or critical level it bounds may
+    be wrong (issue 20: at the default tolerance on fine meshes)."""
+    cap = raw.get("max_iterations")
+    limit = 0.01 * float(slope_keys["diverge_displacement"])
+    stalled = []
+    for value, ok, iterations, increment, residual in zip(
+            raw.get("step_value") or [], raw.get("step_converged") or [],
+            raw.get("step_iterations") or [], raw.get("step_max_displacement_increment") or [],
+            raw.get("step_residual") or []):
+        if ok or cap is None or abs(iterations) < cap or increment is None or residual is None:
+            continue
+        if increment < limit and residual < 1e-2:
+            stalled.append(f"{value:g} ({iterations} iterations, increment {increment:.2g} m, "
+                           f"residual {residual:.2g})")
+    if not stalled:
+        return []
+    return [f"{len(stalled)} step(s) counted as failed look like a stalled Newton iteration, not "
+            f"a mechanism: {'; '.join(stalled[:3])}. The factor of safety or critical level may "
+            "be wrong: rerun with slope.tolerance = 1e-4 and slope.gravity_steps = 10 and compare"]
+
+
 def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[str], dict]:
     """One analysis in ``folder``: mesh, params, slope.edp, triggered mass."""
     t0 = time.monotonic()
@@ -148,7 +173,7 @@ def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[s
     raw = read_result_json(folder)
     t1 = time.monotonic()
     figures = dict(raw)
-    warnings = []
+    warnings = stalled_steps_warning(raw, case.section("slope"))
     if raw.get("failed") and (folder / "displacement_jump.csv").is_file():
         figures.update(triggered_figures(case, *read_jump(folder)))
         if not raw.get("initial_state_converged", True):
