@@ -9,7 +9,9 @@ from typing import Sequence
 
 import numpy as np
 import shapely
-from scipy.spatial import ConvexHull, QhullError
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import ConvexHull, QhullError, cKDTree
 from shapely.geometry import LineString, MultiLineString, Polygon
 from shapely.ops import linemerge
 
@@ -75,11 +77,26 @@ class TriggeredMass:
     failure_surface: LineString | MultiLineString  # the rest of its boundary (inside the soil)
 
 
+def connected_mechanism(points: np.ndarray, link: float) -> np.ndarray:
+    """The largest group of ``points`` (n x 2, m) linked by distances of at most ``link`` (m):
+    the sliding mass, without the few nodes a diverged iterate throws far from it."""
+    if len(points) < 2 or link <= 0:
+        return points
+    pairs = cKDTree(points).query_pairs(link, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(points), len(points)))
+    _, label = connected_components(graph, directed=False)
+    return points[label == np.bincount(label).argmax()]
+
+
 def triggered_mass(points: np.ndarray, jump: np.ndarray, threshold: float, outline: Polygon,
-                   ground: LineString) -> TriggeredMass | None:
+                   ground: LineString, link: float = 0.0) -> TriggeredMass | None:
     """Convex hull of the ``points`` (n x 2, m) whose ``jump`` (n, m) exceeds ``threshold`` (m),
-    clipped to ``outline``; None when fewer than three non-collinear nodes qualify."""
+    clipped to ``outline``; with ``link`` > 0 (m), of the largest group of them linked by at
+    most that distance (:func:`connected_mechanism`). None when fewer than three non-collinear
+    nodes qualify."""
     selected = np.asarray(points)[np.asarray(jump) > threshold]
+    selected = connected_mechanism(selected, link)
     if len(selected) < 3:
         return None
     try:

@@ -43,3 +43,23 @@ def test_polyline_coordinates_round_trip():
     outline = geometry.slope_outline(LAYERS)
     lines = geometry.polyline_coordinates(geometry.ground_surface(outline))
     assert lines == [[[0, 24], [20, 24], [40, 14], [60, 14]]]
+
+
+def test_nodes_thrown_far_from_the_mechanism_do_not_stretch_its_hull():
+    """Issue 20: in a diverged iterate two crest nodes jumped by 42 m; at the threshold they and
+    the mechanism qualify, and the hull of all of them is not the sliding mass. With a link
+    distance, the largest group of nodes within it of each other is the mass."""
+    outline = geometry.slope_outline(LAYERS)
+    ground = geometry.ground_surface(outline)
+    xs, ys = np.meshgrid(np.linspace(0, 60, 241), np.linspace(0, 24, 97))
+    pts = np.column_stack([xs.ravel(), ys.ravel()])
+    pts = pts[np.array([outline.covers(Point(p)) for p in pts])]
+    jump = np.where(np.hypot(pts[:, 0] - 34, pts[:, 1] - 30) < 16, 1.0, 1e-3)
+    thrown = np.argsort(np.hypot(pts[:, 0] - 2, pts[:, 1] - 24))[:2]   # two nodes at the far crest
+    jump[thrown] = 42.0
+    clean = geometry.triggered_mass(pts, np.where(jump > 40, 1e-3, jump), 0.1, outline, ground)
+    stretched = geometry.triggered_mass(pts, jump, 0.1, outline, ground)
+    linked = geometry.triggered_mass(pts, jump, 0.1, outline, ground, link=0.75)
+    assert stretched.area > 1.3 * clean.area
+    assert linked.area == pytest.approx(clean.area, rel=1e-9)
+    assert linked.n_nodes == clean.n_nodes

@@ -33,6 +33,7 @@ SCRIPT = "slope.edp"
 MODES = {"water_rise": 0, "strength_reduction": 1}
 INITIAL = {"gravity": 0, "k0": 1}
 REFERENCE_PERCENTILE = 99.0  # relative thresholds refer to this percentile of the nodal jumps
+LINK_ELEMENTS = 3.0          # element sizes (slope.mesh_size) linking the nodes of one mechanism
 
 
 def water_rise_start(case: Case) -> dict:
@@ -117,10 +118,13 @@ def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
     # at a handful of surface nodes (the hull of those alone is a sliver).
     jmax = float(np.percentile(jump, REFERENCE_PERCENTILE)) if len(jump) else 0.0
     threshold = slope["jump_threshold"] * (jmax if slope["jump_threshold_mode"] == "relative" else 1.0)
-    mass = geometry.triggered_mass(points, jump, threshold, outline, ground)
+    # the mass is the largest group of jumping nodes within LINK_ELEMENTS elements of each other
+    # (a node thrown far from it by a diverged iterate would stretch the hull)
+    link = LINK_ELEMENTS * float(slope["mesh_size"])
+    mass = geometry.triggered_mass(points, jump, threshold, outline, ground, link)
     sensitivity = {}
     for rel in slope["sensitivity_thresholds"]:
-        m = geometry.triggered_mass(points, jump, rel * jmax, outline, ground)
+        m = geometry.triggered_mass(points, jump, rel * jmax, outline, ground, link)
         sensitivity[f"{rel:g}"] = m.area if m else 0.0
     out = {"jump_threshold_used": threshold, "area_sensitivity": sensitivity,
            "jump_reference": jmax, "jump_max": float(jump.max()) if len(jump) else 0.0}
