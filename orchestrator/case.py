@@ -524,8 +524,13 @@ SCHEMA: dict[str, Section] = {
                              low=0.0, low_open=True),
             "flow_direction": Key("choice", "Direction the mud flows in; the impacted wall faces "
                                   "the other way.", default="+x", choices=("+x", "-x")),
-            "support": Key("choice", "Support of the base: fixed, or resting on elastic springs.",
-                           default="fixed", choices=("fixed", "springs")),
+            "support": Key("choice", "Support of the base: fixed (bonded to a rigid foundation, "
+                           "u = 0: it also stops the base from expanding sideways), springs "
+                           "(resting on elastic springs), or plane_section (the clamp of beam "
+                           "theory: each footing's base neither moves nor rotates but is free to "
+                           "expand along itself; collapse loads consistent with plastic hinge "
+                           "theory, see docs/structure-solver.md).",
+                           default="fixed", choices=("fixed", "springs", "plane_section")),
             "support_level": Key("float", "Elevation of the supported base (outer edges at this "
                                  "level facing down); default: the lowest point of the members.",
                                  unit="m", optional=True),

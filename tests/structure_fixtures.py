@@ -99,6 +99,18 @@ def cantilever_wall(path: Path, height=3.0, t=0.3, lc=0.075):
             "ctrl": (t / 2, height)}
 
 
+def supported_wall(path: Path, height=3.0, t=0.25, lc=0.03):
+    """Wall x in [0, t], y in [0, H]; base y=0 label 1, loaded face x=0 label 2, top y=H
+    label 3; region 1. For walls held at both ends (propped, fixed-fixed)."""
+    with _Gmsh():
+        (s,) = _rect_regions([(0, 0, t, height)])
+        gmsh.model.addPhysicalGroup(2, s, 1)
+        _label_curves({1: _curves_in_box(0, 0, t, 0), 2: _curves_in_box(0, 0, 0, height),
+                       3: _curves_in_box(0, height, t, height)})
+        _write(path, lc)
+    return {"regions": [1], "base": 1, "face": 2, "top": 3, "H": height, "t": t}
+
+
 def bending_beam(path: Path, length=1.2, h=0.2, block=0.2, lc=0.025):
     """Beam x in [0, L] (region 1) + elastic loading block x in [L, L+block] (region 2),
     y in [-h/2, h/2]; symmetry face x=0 label 1; loaded end face x=L+block label 2."""
@@ -178,6 +190,7 @@ def params(regions: list[int], materials: list[dict], **over) -> dict:
     p = {
         "structPlaneMode": 0, "structDpMatch": 0, "structGravity": 0.0,
         "structFixedLabels": [], "structRollerXLabels": [], "structRollerYLabels": [],
+        "structSectionLabels": [],
         "structSpringLabels": [], "structSpringKn": [], "structSpringKs": [],
         "structSlabLabels": [], "structSlabLoads": [], "structNDeadSteps": 1,
         "structImpactLabel": 2, "structImpactY": [0.0, 1.0], "structImpactP": [1.0, 1.0],
@@ -199,7 +212,8 @@ def params(regions: list[int], materials: list[dict], **over) -> dict:
     for key in ("structImpactY", "structImpactP", "structSpringKn", "structSpringKs", "structSlabLoads",
                 "structCutX0", "structCutY0", "structCutX1", "structCutY1"):
         p[key] = [float(v) for v in p[key]]
-    for key in ("structFixedLabels", "structRollerXLabels", "structRollerYLabels", "structSpringLabels", "structSlabLabels"):
+    for key in ("structFixedLabels", "structRollerXLabels", "structRollerYLabels", "structSectionLabels",
+                "structSpringLabels", "structSlabLabels"):
         p[key] = [int(v) for v in p[key]]
     for key in ("structGravity", "structCtrlX", "structCtrlY", "structCtrlDirX", "structCtrlDirY", "structPeakForce", "structDispMax",
                 "structNewtonTol", "structCapTol", "structYieldSecantDrop"):

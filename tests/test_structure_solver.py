@@ -394,6 +394,99 @@ def test_portal_frame_capacity_and_refinement(tmp_path):
 
 
 # ---------------------------------------------------------------------------------------------
+# 6b. textbook members against plastic hinge theory: fixed base against plane-section supports
+# ---------------------------------------------------------------------------------------------
+MEMBER_SY, MEMBER_T, MEMBER_H = 20e6, 0.25, 3.0
+MEMBER_MP = MEMBER_SY * MEMBER_T ** 2 / 4.0   # N m per m of width
+
+
+def _member(workdir: Path, kind: str, support: str, n: int) -> tuple[dict, float]:
+    """Wall 3 m x 0.25 m, plane stress, von Mises 20 MPa, unit thickness, under a lateral pressure
+    on its face x = 0, n elements through its thickness; run to the plateau. Returns the result
+    and the plastic hinge collapse force of beam theory (N per m of width).
+    kind: cantilever (uniform), triangular (cantilever, pressure largest at the base),
+    propped (base clamped, top held sideways), fixed_fixed (clamped at both ends)."""
+    t, H, Mp = MEMBER_T, MEMBER_H, MEMBER_MP
+    workdir.mkdir(parents=True, exist_ok=True)
+    g = sf.supported_wall(workdir / "mesh.msh", height=H, t=t, lc=t / n)
+    clamps = [g["base"], g["top"]] if kind == "fixed_fixed" else [g["base"]]
+    over = dict(structPlaneMode=0, structImpactLabel=g["face"], structImpactY=[0.0, H],
+                structImpactP=[1e4, 0.0] if kind == "triangular" else [1e4, 1e4],
+                structCtrlX=t / 2, structCtrlY=H, structDispMax=-15.0, structNSteps=20,
+                structCapTol=0.01, structStopAtCapacity=True)
+    over["structFixedLabels" if support == "fixed" else "structSectionLabels"] = clamps
+    if kind == "propped":
+        over.update(structRollerXLabels=[g["top"]], structCtrlY=0.6 * H)
+    elif kind == "fixed_fixed":
+        over.update(structCtrlY=0.5 * H)
+    ref = {"cantilever": 2 * Mp / H,                        # q H^2 / 2 = Mp
+           "triangular": 3 * Mp / H,                        # resultant at H / 3
+           "propped": 2 * (3 + 2 * math.sqrt(2)) * Mp / H,  # q_c = 11.66 Mp / H^2
+           "fixed_fixed": 16 * Mp / H}[kind]                # q_c = 16 Mp / H^2
+    m = sf.material(1, E=30e9, nu=0.2, sy=MEMBER_SY, thickness=1.0)
+    r = sf.run_structure(workdir, sf.params(g["regions"], [m], **over))
+    assert r["capacity_reached"], r["termination"]
+    for f, rx in zip(r["force"], r["reaction_x"]):
+        assert abs(f + rx) <= 1e-6 * max(1.0, abs(f))
+    return r, ref
+
+
+def test_plane_section_support_against_plastic_hinge_theory(tmp_path):
+    """Cantilever wall under a uniform pressure, 4 elements through its thickness: bonded to a
+    rigid base (u = 0) its collapse force lies 4.9 % above the hinge mechanism 2 Mp/H, because the
+    bond stops the hinge zone's lateral expansion; on a plane-section support (uy = 0, mean ux = 0,
+    free to expand along the base) 3.1 % (docs/structure-solver.md, Textbook members). A solver
+    that ties every base node sideways gives the fixed value for both, and one that frees the base
+    (no tie) has no equilibrium."""
+    fixed, ref = _member(tmp_path / "fixed", "cantilever", "fixed", 4)
+    section, _ = _member(tmp_path / "section", "cantilever", "plane_section", 4)
+    assert section["section_tied_pieces"] == 1 and fixed["section_tied_pieces"] == 0
+    assert 0.0 < section["capacity"] / ref - 1.0 < 0.035, section["capacity"] / ref
+    assert fixed["capacity"] / section["capacity"] - 1.0 > 0.01, (fixed["capacity"], section["capacity"])
+    # the same elastic stiffness to within the base's lateral freedom (it is no softer support)
+    assert rel(section["initial_stiffness"], fixed["initial_stiffness"]) < 0.03
+
+
+def test_plane_section_ties_each_footing_apart(tmp_path):
+    """The portal frame's two column bases share one label: each is tied on its own (2 pieces),
+    and the collapse force lies above the sway mechanism 4 Mp/hc by less than on a bonded base."""
+    E, nu, sy, b = 30e9, 0.2, 20e6, 0.3
+    caps = {}
+    for support in ("fixed", "plane_section"):
+        wd = tmp_path / support
+        wd.mkdir()
+        g = sf.portal_frame(wd / "mesh.msh", lc=0.15)
+        m = sf.material(1, E=E, nu=nu, sy=sy, thickness=b)
+        key = "structFixedLabels" if support == "fixed" else "structSectionLabels"
+        p = sf.params(g["regions"], [m, m, m], **{key: [g["base"]]}, structImpactLabel=g["impact"],
+                      structImpactY=[g["hc"], g["hc"] + g["db"]], structImpactP=[1e5, 1e5],
+                      structCtrlX=g["ctrl"][0], structCtrlY=g["ctrl"][1], structDispMax=-15.0,
+                      structNSteps=20, structCapTol=0.01, structStopAtCapacity=True)
+        r = sf.run_structure(wd, p)
+        assert r["capacity_reached"], r["termination"]
+        assert r["section_tied_pieces"] == (2 if support == "plane_section" else 0)
+        caps[support] = r["capacity"] / (sy * b * g["wc"] ** 2 / g["hc"])
+    assert 1.0 < caps["plane_section"] < caps["fixed"] < 1.10, caps
+
+
+@pytest.mark.slow
+def test_textbook_members_converge_above_plastic_hinge_theory(tmp_path):
+    """Plane-section supports, 4 and 8 elements through the thickness (measured at 8, ratio to
+    beam theory): cantilever 1.029, propped 1.024, triangular 1.040, fixed-fixed 1.041. The
+    continuum's hinge is not uniaxial: its zone is held plane by the support and by the
+    material beside it, which beam theory ignores. The excess shrinks with the mesh, more slowly
+    where the moment falls off steeply from the hinge (triangular pressure, clamped ends)."""
+    bounds = {"cantilever": 0.03, "propped": 0.03, "triangular": 0.045, "fixed_fixed": 0.045}
+    for kind, bound in bounds.items():
+        ratios = []
+        for n in (4, 8):
+            r, ref = _member(tmp_path / f"{kind}-{n}", kind, "plane_section", n)
+            ratios.append(r["capacity"] / ref)
+        assert 1.0 < ratios[1] < 1.0 + bound, (kind, ratios)
+        assert abs(ratios[1] - ratios[0]) < 0.01, (kind, ratios)
+
+
+# ---------------------------------------------------------------------------------------------
 # 7. input checks
 # ---------------------------------------------------------------------------------------------
 def test_missing_material_region_is_an_error(tmp_path):

@@ -87,3 +87,19 @@ def test_pressure_from_a_file_gives_the_same_load(tmp_path):
     with pytest.raises(CaseError) as info:
         load_case(tmp_path / "case.toml")
     assert "line 3 is not two numbers" in str(info.value)
+
+
+def test_plane_section_support_through_the_case(tmp_path):
+    """`structure.support = "plane_section"` ties the fictive building's footing (one piece) and
+    gives a collapse force a little below the bonded base's, with the same class: the bond's
+    lateral restraint is the only difference (docs/structure-solver.md)."""
+    figures = {}
+    for support in ("fixed", "plane_section"):
+        case = load_case(BUILDING, ["structure.mesh_size=0.2", f"structure.support={support}"])
+        figures[support] = structure.run(case, tmp_path / support).figures
+    fixed, section = figures["fixed"], figures["plane_section"]
+    assert fixed["section_tied_pieces"] == 0 and section["section_tied_pieces"] == 1
+    assert section["damage_class"] == fixed["damage_class"] == 1
+    assert 0.0 < 1.0 - section["capacity"] / fixed["capacity"] < 0.05, (section["capacity"], fixed["capacity"])
+    for force, rx in zip(section["force"], section["reaction_x"]):
+        assert abs(force + rx) <= 1e-6 * max(abs(force), 1.0)

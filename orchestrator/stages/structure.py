@@ -137,6 +137,7 @@ def structure_params(case: Case, bg: BuildingGeometry, load: ImpactLoad) -> dict
         [list(cut.coords[0]), list(cut.coords[-1])] for diagram in diagram_cuts(case)
         for cut in diagram["cuts"]]
     springs = st["support"] == "springs"
+    section = st["support"] == "plane_section"
     return {
         "structPlaneMode": 0 if st["plane_mode"] == "plane_stress" else 1,
         "structRegionIds": [i + 1 for i in range(len(rows))],
@@ -152,9 +153,10 @@ def structure_params(case: Case, bg: BuildingGeometry, load: ImpactLoad) -> dict
         "structMatThickness": [float(m["thickness"]) for m in st["members"]],
         "structDpMatch": DP_MATCH_CODES[st["drucker_prager_match"]],
         "structGravity": float(st["gravity"]),
-        "structFixedLabels": [] if springs else [float(geometry.LABEL_SUPPORT)],
+        "structFixedLabels": [] if springs or section else [float(geometry.LABEL_SUPPORT)],
         "structRollerXLabels": [],
         "structRollerYLabels": [],
+        "structSectionLabels": [float(geometry.LABEL_SUPPORT)] if section else [],
         "structSpringLabels": [float(geometry.LABEL_SUPPORT)] if springs else [],
         "structSpringKn": [float(st["spring_normal_stiffness"])] if springs else [],
         "structSpringKs": [float(st["spring_shear_stiffness"])] if springs else [],
