@@ -380,6 +380,13 @@ SCHEMA: dict[str, Section] = {
                               optional=True),
             "table_right": Key("float", "Water table elevation at the right side; overrides "
                                "table_depth there (see table_left).", unit="m", optional=True),
+            "external_level": Key("float", "Elevation of a water body standing against the "
+                                  "slope (a river, a reservoir, a pond). The ground below it is "
+                                  "submerged: loaded by the water's pressure, with the matching "
+                                  "pore pressure (fixed head on the submerged ground), and a side "
+                                  "whose ground lies below it takes it as its table. It stays at "
+                                  "this level while the table inside rises. Not given: no water "
+                                  "outside the slope.", unit="m", optional=True),
             "recharge": Key("float", "Infiltration rate on the ground surface (flux per unit "
                             "length of surface).", unit="m/s", default=0.0, low=0.0, high=1.0e-2),
             "kr_min": Key("float", "Relative conductivity of dry soil (floor of the unsaturated "
@@ -1250,6 +1257,19 @@ def _check_cross_keys(data: dict, fname: str, problems: list[Problem]) -> None:
                                 "but the slope is dry (seepage.groundwater = false)",
                                 'use analysis = "strength_reduction", or set '
                                 "seepage.groundwater = true"))
+    external = data["seepage"].get("external_level")
+    if external is not None and ("seepage" in stages or "slope" in stages):
+        if dry:
+            problems.append(Problem(fname, "seepage.external_level", external,
+                                    "puts water against a dry slope (seepage.groundwater = false)",
+                                    "remove external_level, or set seepage.groundwater = true"))
+        elif data["slope"]["layers"]:
+            lowest = min(y for _, y in geometry.ground_surface(slope_outline(data)).coords)
+            if external <= lowest:
+                problems.append(Problem(fname, "seepage.external_level", external,
+                                        f"lies at or below the lowest ground point ({lowest:g} m): "
+                                        "no ground is submerged",
+                                        f"give a level above {lowest:g} m, or remove the key"))
     if ("seepage" in stages or "slope" in stages) and not dry:
         outline = slope_outline(data)
         xmin, _, xmax, _ = outline.bounds

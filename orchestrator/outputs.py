@@ -26,6 +26,7 @@ class Output:
     shown: str | None = None   # unit shown in the report, when not ``unit``
     scale: float = 1.0         # shown value = stored value x scale
     study: bool = False        # followed by `slidepm study` (a number that converges)
+    when_given: bool = False   # shown only when the run has a value (null: not part of the scene)
 
     @property
     def shown_unit(self) -> str:
@@ -56,6 +57,7 @@ OUTPUTS: dict[str, list[Output]] = {
     ],
     "slope": [
         Output("analysis_mode", "analysis"),
+        Output("external_level", "level of the water outside the slope", "m", when_given=True),
         Output("failed", "slope failed"),
         Output("critical_water_depth", "critical water table depth below the surface", "m",
                study=True),

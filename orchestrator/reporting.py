@@ -79,6 +79,8 @@ STAGE_PURPOSE = {
 KEY_FIGURES: dict[str, list[Quantity]] = {
     stage: [Quantity(o.key, o.meaning, o.shown_unit, o.scale) for o in declared]
     for stage, declared in OUTPUTS.items()}
+# keys shown only when the run has a value for them
+SHOWN_WHEN_GIVEN = {o.key for declared in OUTPUTS.values() for o in declared if o.when_given}
 
 # The figures figures.py draws (orchestrator.figures.PLOTTERS), with their captions.
 STAGE_FIGURES: dict[str, list[FigureSpec]] = {
@@ -467,7 +469,7 @@ def force_text(newtons: float, unit: str = "kN/m", like: float | None = None) ->
 def render_key_table(stage: str, figures: dict) -> str:
     rows = []
     for q in KEY_FIGURES.get(stage, []):
-        if q.key not in figures:
+        if q.key not in figures or (q.key in SHOWN_WHEN_GIVEN and figures[q.key] is None):
             continue
         value = figures[q.key]
         if q.key == "damage_class" and isinstance(value, int):

@@ -35,6 +35,8 @@ def seepage_params(case: Case) -> dict[str, freefem.ParamValue]:
         "seepKrMin": float(seep["kr_min"]),
         "seepTransition": float(transition),
         "seepRecharge": float(seep["recharge"]),
+        "seepExternalWater": seep.get("external_level") is not None,
+        "seepExternalLevel": float(seep.get("external_level") or 0.0),
         "seepMaxIter": int(seep["max_iterations"]),
         "seepTol": float(seep["tolerance"]),
         "waterDensity": float(seep["water_density"]),

@@ -78,6 +78,8 @@ def slope_params(layers: Iterable[Mapping], **overrides) -> dict:
         "seepRecharge": 0.0,
         "seepMaxIter": 60,
         "seepTol": 1.0e-6,
+        "seepExternalWater": False,
+        "seepExternalLevel": 0.0,  # m, read only with seepExternalWater
         "seepTableLeft": 0.0,      # m, read only with slopeTableGiven
         "seepTableRight": 0.0,
     }

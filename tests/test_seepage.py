@@ -67,3 +67,32 @@ def test_demo_slope_converges_with_balanced_flow(demo_case_dir, tmp_path):
     assert fig["converged"]
     assert fig["discharge_balance"] < 1e-6
     assert fig["discharge_in"] > 0
+
+
+def test_submerged_ground_takes_the_external_level(tmp_path):
+    """seepage.external_level: a model under 2 m of water has the head of the water body
+    everywhere (hydrostatic pore pressure, no flow). A slope whose toe stands in water 7 m high,
+    with its crest-side table at 9 m, drains into the water body: the flow balances, the head
+    lies between the two levels, and no seepage face forms below the water."""
+    flat = [{"polygon": [[0, 0], [30, 0], [30, 10], [0, 10]], "conductivity": 1e-5}]
+    case = make_case(tmp_path, flat, 1.0, {"table_left": 5.0, "table_right": 5.0,
+                                           "external_level": 12.0})
+    result = seepage.run(case, tmp_path / "under")
+    fig = result.figures
+    assert fig["converged"] and abs(fig["discharge_in"]) < 1e-12
+    mesh = meshio.read(result.folder / "seepage.vtu")
+    p = np.asarray(mesh.point_data["pore_pressure"]).ravel()
+    assert np.max(np.abs(p - 1000.0 * 9.81 * (12.0 - mesh.points[:, 1]))) < 1e-6 * 1000 * 9.81 * 12
+    slope_layers = [{"polygon": [[0, 0], [30, 0], [30, 10], [20, 10], [10, 5], [0, 5]],
+                     "conductivity": 1e-5}]
+    case = make_case(tmp_path, slope_layers, 0.5, {"table_right": 9.0, "external_level": 7.0,
+                                                   "kr_min": 1e-6})
+    result = seepage.run(case, tmp_path / "toe")
+    fig = result.figures
+    assert fig["converged"]
+    assert fig["discharge_in"] > 1e-8 and fig["discharge_balance"] < 1e-6
+    assert fig["head_min"] == pytest.approx(7.0, abs=1e-9)
+    assert fig["head_max"] == pytest.approx(9.0, abs=1e-9)
+    mesh = meshio.read(result.folder / "seepage.vtu")
+    face = np.asarray(mesh.point_data["seepage_face"]).ravel() > 0.5
+    assert not face.any() or mesh.points[face, 1].min() >= 7.0 - 1e-9

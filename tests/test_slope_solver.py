@@ -408,6 +408,40 @@ def test_slope_strength_reduction_at_critical_level(tmp_path):
     assert abs(fs - 1.0) < 0.03, fs
 
 
+def test_submerged_slope_carries_its_buoyant_weight(tmp_path):
+    """A slope under water (external level 2 m above the crest, seepage solved: the head is 12 m
+    everywhere) has the factor of safety of the same slope dry with the buoyant density
+    rho_sat - rho_w: the water's pressure on the ground and the pore pressure together leave the
+    buoyant weight, as in the submerged infinite slope FS = [c' + gamma' z cos^2(b) tan(phi')] /
+    [gamma' z sin(b) cos(b)]. Discretely the two problems are the same (linear pore pressure,
+    exact quadratures), so the factors agree to the bisection (measured: 1.5563 - 1.5594 both).
+    Without the surface load the submerged slope would be pushed by its pore pressure alone and
+    fail far earlier; without the pore pressure it would be pressed down by the water above it."""
+    soil = dict(SLOPE_SOIL, density=2000.0, density_sat=2000.0)
+    common = dict(slopeMode=1, slopeSrfStart=1.0, slopeSrfStep=0.2, slopeSrfTol=0.005)
+    wet = sf.slope_params([sf.soil_layer(**soil)], slopePoreMode=0, slopeWaterDepthStart=1.0,
+                          seepExternalWater=True, seepExternalLevel=12.0, **common)
+    dry = sf.slope_params([sf.soil_layer(**dict(soil, density=1000.0, density_sat=1000.0))],
+                          slopePoreMode=1, slopeWaterDepthStart=40.0, **common)
+    mesh = lambda p: sf.slope_mesh(p, h=3.0)  # noqa: E731
+    r_wet = sf.run_slope(tmp_path / "wet", mesh, wet, timeout=300)
+    r_dry = sf.run_slope(tmp_path / "dry", mesh, dry, timeout=300)
+    assert r_wet["external_level"] == 12.0 and r_dry["external_level"] is None
+    assert r_wet["failed"] and r_dry["failed"]
+    fs_wet = 0.5 * (r_wet["factor_of_safety_converged"] + r_wet["factor_of_safety_diverged"])
+    fs_dry = 0.5 * (r_dry["factor_of_safety_converged"] + r_dry["factor_of_safety_diverged"])
+    assert abs(fs_wet - fs_dry) <= 0.005 + 1e-9, (fs_wet, fs_dry)
+    # the water's push on the ground: its vertical resultant is the weight of the water above
+    # the ground (the toe flat 20 m x 12 m, the face 20 m x (12 - 5) m mean, the crest 20 m x 2 m)
+    weight = 1000.0 * 9.81 * (20.0 * 12.0 + 10.0 / math.tan(math.radians(26.57)) * 7.0 + 20.0 * 2.0)
+    assert r_wet["external_water_force_y"] == pytest.approx(-weight, rel=1e-3)
+    # horizontally the pushes on the face and on the sides' tops cancel only with the sides: the
+    # ground alone gets the face's push towards -x (rising to the right: the face looks left),
+    # rho_w g (12^2 - 2^2) / 2 over the face's height
+    assert r_wet["external_water_force_x"] == pytest.approx(1000.0 * 9.81 * (144.0 - 4.0) / 2.0,
+                                                            rel=1e-3)
+
+
 def test_two_layer_slope_mechanism_stays_in_weak_layer(tmp_path):
     """Two layers (region 1 Mohr-Coulomb above y = -1 m, region 2 stiff elastic below): strength
     reduction (dry) fails, the displacement jump below the interface is < 1e-3 of its maximum,

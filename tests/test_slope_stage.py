@@ -112,6 +112,38 @@ def test_a_dry_slope_needs_no_seepage(tmp_path):
     assert "slope.analysis" in text and "case.stages" in text
 
 
+def test_water_against_the_face_holds_the_slope(tmp_path):
+    """seepage.external_level (issue 20): a water body 5 m up the 2:1 slope's 10 m face, with the
+    table inside level with it, gives a higher factor of safety than the same inside table
+    without the water outside (there it falls to the toe and seeps out of the face), and the
+    ground below the level carries the water's weight. A water rise with the water outside keeps
+    the submerged toe side at the level. Bad levels are refused with the key named."""
+    path = CASES / "slope-2to1" / "case.toml"
+    base = ["slope.mesh_size=3.0", 'slope.analysis="strength_reduction"',
+            "slope.srf_tolerance=0.02", "seepage.table_right=5.0"]
+    held = slope.run(load_case(path, base + ["seepage.external_level=5.0"]), tmp_path / "held").figures
+    open_face = slope.run(load_case(path, base + ["seepage.table_left=0.0"]), tmp_path / "open").figures
+    assert held["external_level"] == 5.0 and open_face["external_level"] is None
+    assert held["factor_of_safety"] > open_face["factor_of_safety"] + 0.02, (
+        held["factor_of_safety"], open_face["factor_of_safety"])
+    # weight of the water above the ground: the toe flat 20 m x 5 m and the face's lower half
+    weight = 1000.0 * 9.81 * (20.0 * 5.0 + 0.5 * 10.0 * 5.0)
+    assert held["external_water_force_y"] == pytest.approx(-weight, rel=1e-3)
+    rise = slope.run(load_case(path, ["slope.mesh_size=3.0", "slope.water_rise_tolerance=0.1",
+                                      "seepage.external_level=3.0"]), tmp_path / "rise").figures
+    assert rise["failed"]
+    # the toe side (ground at 0 m) stays at the water's level while the crest side rises
+    assert rise["critical_table_left_converged"] == pytest.approx(3.0)
+    assert rise["critical_table_right_converged"] > 3.0
+    for extra, words in ((["seepage.external_level=-1.0"], "no ground is submerged"),
+                         (["seepage.external_level=4.0", "seepage.groundwater=false",
+                           'slope.analysis="strength_reduction"', 'case.stages=["slope"]'],
+                          "dry slope")):
+        with pytest.raises(CaseError) as info:
+            load_case(path, extra)
+        assert "seepage.external_level" in str(info.value) and words in str(info.value)
+
+
 def test_a_stalled_newton_is_not_taken_silently_for_a_mechanism():
     """Issue 20: at the default tolerance a fine mesh's Newton residual cycles around 1e-5 to
     3e-4 with displacement increments of 1e-4 m until the iteration cap, and the search counted
