@@ -1173,6 +1173,40 @@ def slope_outline(data: dict) -> Polygon:
     return geometry.slope_outline([layer["polygon"] for layer in data["slope"]["layers"]])
 
 
+#: The keys that set a stage's numerical accuracy (meshes, steps, tolerances, caps, remeshing):
+#: the report lists those a run sets away from their defaults beside its verdict, since the
+#: verdict depends on them.
+NUMERICAL_KEYS: dict[str, tuple[str, ...]] = {
+    "seepage": ("kr_min", "transition", "max_iterations", "tolerance"),
+    "slope": ("mesh_size", "gravity_steps", "water_rise_step", "water_rise_tolerance", "srf_step",
+              "srf_tolerance", "tolerance", "displacement_tolerance", "max_iterations",
+              "diverge_displacement", "line_search", "adapt_passes", "adapt_size", "adapt_width"),
+    "propagation": ("mesh_size", "wall_mesh_size", "wall_refine_distance", "time_step",
+                    "move_fraction", "remesh", "volume_correction", "area_predictor",
+                    "carry_bubble", "correction_limit", "solid_depth", "corner_hold",
+                    "force_window"),
+    "structure": ("mesh_size", "dead_load_steps", "load_steps", "displacement_cap",
+                  "capacity_tolerance", "yield_secant_drop", "newton_tolerance",
+                  "newton_max_iterations", "max_cutbacks"),
+}
+
+
+def non_default_numerics(data: dict) -> list[tuple[str, Any, Any, str]]:
+    """(dotted key, value, default, unit) of every numerical setting of the case's stages that
+    differs from its default (``data``: a resolved case, e.g. a run's case.resolved.toml)."""
+    stages = (data.get("case") or {}).get("stages") or list(NUMERICAL_KEYS)
+    out = []
+    for stage in stages:
+        section = data.get(stage)
+        if stage not in NUMERICAL_KEYS or not isinstance(section, dict):
+            continue
+        for key in NUMERICAL_KEYS[stage]:
+            spec = SCHEMA[stage].keys[key]
+            if key in section and spec.default is not None and section[key] != spec.default:
+                out.append((f"{stage}.{key}", section[key], spec.default, spec.unit))
+    return out
+
+
 def table_levels(data: dict) -> tuple[float, float]:
     """Water table elevation [m] at the left and right sides of the slope model."""
     outline = slope_outline(data)

@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from . import __version__
-from .case import STAGES
+from .case import STAGES, non_default_numerics
 from .outputs import OUTPUTS
 
 PROJECT_ROOT = Path(__file__).resolve().parent.parent
@@ -189,6 +189,15 @@ def read_case_files(path: Path) -> list[tuple[Path, str, dict]]:
             else []
         todo += [current.parent / n for n in names if isinstance(n, str)]
     return out
+
+
+def _setting(value: Any) -> str:
+    """A case value as the case file writes it."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    return f"{value:g}" if isinstance(value, float) else str(value)
 
 
 def _read_resolved_case(run_dir: Path) -> list[tuple[Path, str, dict]]:
@@ -762,6 +771,13 @@ def render_report(run_dir: Path, output: Path | None = None) -> tuple[str, list[
         verdict_body += ('<p class="caveat">Run with settings changed from the case file: '
                          + ", ".join(f"<code>{esc(o)}</code>" for o in summary["overrides"])
                          + " (see the case file below).</p>")
+    numerics = non_default_numerics(resolved[0][2]) if resolved else []
+    if numerics:
+        verdict_body += ('<p class="caveat">Numerical settings away from their defaults (the '
+                         "verdict depends on them): " + ", ".join(
+                             f"<code>{esc(k)} = {esc(_setting(v))}</code> "
+                             f"({esc(_setting(d))}{'' if u in ('-', '') else ' ' + esc(u)} by default)"
+                             for k, v, d, u in numerics) + ".</p>")
     caveats = numerical_caveats(entries)
     if caveats:
         verdict_body += ('<ul class="caveat">' + "".join(f"<li>{esc(c)}</li>" for c in caveats)

@@ -327,3 +327,21 @@ def test_the_verdict_reads_right_at_a_glance(full_run):
     assert "14 Newton iterates went NaN" in verdict and "2 load steps converged only" in verdict
     structure = page[page.index('id="stage-structure"'):]
     assert "Newton iterates that went NaN" in structure
+
+
+def test_numerical_settings_away_from_the_defaults_sit_beside_the_verdict(full_run):
+    """Issue 22: a run at a non-default setting (a coarser mesh, a longer time step) is flagged
+    beside its verdict, not only in the case file at the bottom; defaults and physical inputs
+    are not listed."""
+    (full_run / "case.resolved.toml").write_text(
+        '[case]\nstages = ["propagation", "structure"]\n'
+        '[propagation]\ntime_step = 0.02\nmesh_size = 0.05\ndensity = 2100.0\n'
+        '[structure]\nmesh_size = 0.2\nload_steps = 40\n')
+    page, _ = report.render_report(full_run)
+    section = page[page.index('id="verdict"'):page.index('id="stage-')]
+    verdict = section[section.index("Numerical settings away"):]
+    verdict = verdict[:verdict.index("</p>")]
+    assert "propagation.time_step = 0.02</code> (0.005 s by default)" in verdict
+    assert "structure.mesh_size = 0.2</code> (0.1 m by default)" in verdict
+    assert "propagation.mesh_size" not in verdict      # at its default
+    assert "density" not in verdict and "load_steps" not in verdict
