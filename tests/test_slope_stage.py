@@ -144,6 +144,33 @@ def test_water_against_the_face_holds_the_slope(tmp_path):
         assert "seepage.external_level" in str(info.value) and words in str(info.value)
 
 
+def test_a_stalled_newton_is_no_failure_at_the_defaults(tmp_path):
+    """Issue 20: the 2:1 slope (cases/slope-2to1) with psi = 0, dry, strength reduction, on a
+    uniform 2 m mesh at the default tolerance (1e-6) and gravity in one step: the gravity step's
+    residual cycles between 1e-4 and 6e-2 until the cap while its displacement increment stays
+    at 0.162 m to four digits, and the slope "failed under its own weight" (no factor of
+    safety). That step is now accepted as stalled, flagged and warned about, and the factor of
+    safety agrees within 1 % with the run at the settings the issue found to work (tolerance
+    1e-4, gravity in 10 steps). Measured: 1.2437-1.2469 for both."""
+    path = CASES / "slope-2to1" / "case.toml"
+    base = ["slope.mesh_size=2.0", 'slope.analysis="strength_reduction"',
+            "slope.srf_tolerance=0.005", 'case.stages=["slope"]', "seepage.groundwater=false",
+            "slope.layers[0].dilation_angle=0.0"]
+    default = slope.run(load_case(path, base), tmp_path / "default")
+    tight = slope.run(load_case(path, base + ["slope.tolerance=1e-4", "slope.gravity_steps=10"]),
+                      tmp_path / "tight")
+    fig = default.figures
+    assert fig["initial_state_converged"] and fig["failed"]
+    assert fig["step_stalled"][0] == 1 and fig["stalled_steps"] >= 1
+    assert any("taken as converged" in w for w in default.warnings)
+    assert abs(fig["factor_of_safety"] / tight.figures["factor_of_safety"] - 1.0) < 0.01, (
+        fig["factor_of_safety"], tight.figures["factor_of_safety"])
+    # a real mechanism is never accepted: every diverged step ran away by metres
+    for f in (fig, tight.figures):
+        for ok, inc in zip(f["step_converged"], f["step_max_displacement_increment"]):
+            assert ok or inc > 1.0
+
+
 def test_a_stalled_newton_is_not_taken_silently_for_a_mechanism():
     """Issue 20: at the default tolerance a fine mesh's Newton residual cycles around 1e-5 to
     3e-4 with displacement increments of 1e-4 m until the iteration cap, and the search counted
@@ -160,3 +187,7 @@ def test_a_stalled_newton_is_not_taken_silently_for_a_mechanism():
     assert slope.stalled_steps_warning(mechanism, keys) == []
     short = dict(stalled, step_iterations=[12, 31])    # stopped before the cap: a divergence
     assert slope.stalled_steps_warning(short, keys) == []
+    # a stall slope.edp accepted as converged (step_stalled) is named as such
+    taken = dict(mechanism, step_converged=[1, 1], step_stalled=[1, 0], step_residual=[4.3e-4, 1e-9])
+    warning, = slope.stalled_steps_warning(taken, keys)
+    assert "taken as converged" in warning and "1 (residual 0.00043)" in warning

@@ -141,11 +141,13 @@ def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
 
 
 def stalled_steps_warning(raw: dict, slope_keys: dict) -> list[str]:
-    """A warning when a step that counted as failed looks like a stalled Newton iteration, not a
-    mechanism: it used every iteration while its displacement increment stayed small (below a
-    hundredth of slope.diverge_displacement) and its residual moderate (below 1e-2). Such a
-    'failure' is a tolerance problem, and the factor of safety or critical level it bounds may
-    be wrong (issue 20: at the default tolerance on fine meshes)."""
+    """Warnings on stalled Newton iterations (issue 20: at the default tolerance on fine
+    meshes). slope.edp accepts a step as converged when it reached the iteration cap with the
+    displacement standing still and the residual below 1e-3 (``step_stalled``): named, so the
+    user can confirm at a tighter setting. A step that counted as failed but used every
+    iteration while its displacement increment stayed small (below a hundredth of
+    slope.diverge_displacement) and its residual moderate (below 1e-2) is named too: such a
+    'failure' is a tolerance problem, and the bound it sets may be wrong."""
     cap = raw.get("max_iterations")
     limit = 0.01 * float(slope_keys["diverge_displacement"])
     stalled = []
@@ -158,11 +160,22 @@ def stalled_steps_warning(raw: dict, slope_keys: dict) -> list[str]:
         if increment < limit and residual < 1e-2:
             stalled.append(f"{value:g} ({iterations} iterations, increment {increment:.2g} m, "
                            f"residual {residual:.2g})")
-    if not stalled:
-        return []
-    return [f"{len(stalled)} step(s) counted as failed look like a stalled Newton iteration, not "
-            f"a mechanism: {'; '.join(stalled[:3])}. The factor of safety or critical level may "
-            "be wrong: rerun with slope.tolerance = 1e-4 and slope.gravity_steps = 10 and compare"]
+    out = []
+    accepted = [f"{value:g} (residual {residual:.2g})" for value, flag, residual in zip(
+        raw.get("step_value") or [], raw.get("step_stalled") or [], raw.get("step_residual") or [])
+        if flag]
+    if accepted:
+        out.append(f"{len(accepted)} step(s) reached the iteration cap with the displacement "
+                   f"standing still and the residual cycling below 1e-3, and were taken as "
+                   f"converged (a stalled Newton iteration, not a mechanism): "
+                   f"{'; '.join(accepted[:3])}. To confirm, rerun with slope.tolerance = 1e-4 "
+                   "and slope.gravity_steps = 10 and compare")
+    if stalled:
+        out.append(f"{len(stalled)} step(s) counted as failed look like a stalled Newton "
+                   f"iteration, not a mechanism: {'; '.join(stalled[:3])}. The factor of safety "
+                   "or critical level may be wrong: rerun with slope.tolerance = 1e-4 and "
+                   "slope.gravity_steps = 10 and compare")
+    return out
 
 
 def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[str], dict]:
