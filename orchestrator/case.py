@@ -1191,9 +1191,14 @@ NUMERICAL_KEYS: dict[str, tuple[str, ...]] = {
 }
 
 
-def non_default_numerics(data: dict) -> list[tuple[str, Any, Any, str]]:
-    """(dotted key, value, default, unit) of every numerical setting of the case's stages that
-    differs from its default (``data``: a resolved case, e.g. a run's case.resolved.toml)."""
+_ZERO_MEANS = re.compile(r"\b0(?: or [^:;]+)?(?::| means) ([^;.)]+)")
+
+
+def non_default_numerics(data: dict) -> list[tuple[str, Any, Any, str, str | None]]:
+    """(dotted key, value, default, unit, meaning of the default) of every numerical setting of
+    the case's stages that differs from its default (``data``: a resolved case, e.g. a run's
+    case.resolved.toml). The meaning is the key's own words for a default of 0 that stands for
+    something else ("0: the model height"), else None."""
     stages = (data.get("case") or {}).get("stages") or list(NUMERICAL_KEYS)
     out = []
     for stage in stages:
@@ -1203,7 +1208,11 @@ def non_default_numerics(data: dict) -> list[tuple[str, Any, Any, str]]:
         for key in NUMERICAL_KEYS[stage]:
             spec = SCHEMA[stage].keys[key]
             if key in section and spec.default is not None and section[key] != spec.default:
-                out.append((f"{stage}.{key}", section[key], spec.default, spec.unit))
+                meaning = None
+                if spec.default == 0 and not isinstance(spec.default, bool):
+                    found = _ZERO_MEANS.search(spec.doc)
+                    meaning = found.group(1).strip() if found else None
+                out.append((f"{stage}.{key}", section[key], spec.default, spec.unit, meaning))
     return out
 
 

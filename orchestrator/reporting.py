@@ -773,11 +773,17 @@ def render_report(run_dir: Path, output: Path | None = None) -> tuple[str, list[
                          + " (see the case file below).</p>")
     numerics = non_default_numerics(resolved[0][2]) if resolved else []
     if numerics:
+        overridden = {o.split("=", 1)[0].strip() for o in summary.get("overrides") or []}
+        def default_text(d, u, meaning):
+            if meaning:
+                return esc(meaning)
+            return esc(_setting(d)) + ("" if u in ("-", "") else " " + esc(u))
         verdict_body += ('<p class="caveat">Numerical settings away from their defaults (the '
-                         "verdict depends on them): " + ", ".join(
+                         "results depend on them): " + ", ".join(
                              f"<code>{esc(k)} = {esc(_setting(v))}</code> "
-                             f"({esc(_setting(d))}{'' if u in ('-', '') else ' ' + esc(u)} by default)"
-                             for k, v, d, u in numerics) + ".</p>")
+                             f"({default_text(d, u, meaning)} by default"
+                             f"{', set by --set' if k in overridden else ''})"
+                             for k, v, d, u, meaning in numerics) + ".</p>")
     caveats = numerical_caveats(entries)
     if caveats:
         verdict_body += ('<ul class="caveat">' + "".join(f"<li>{esc(c)}</li>" for c in caveats)

@@ -336,12 +336,18 @@ def test_numerical_settings_away_from_the_defaults_sit_beside_the_verdict(full_r
     (full_run / "case.resolved.toml").write_text(
         '[case]\nstages = ["propagation", "structure"]\n'
         '[propagation]\ntime_step = 0.02\nmesh_size = 0.05\ndensity = 2100.0\n'
-        '[structure]\nmesh_size = 0.2\nload_steps = 40\n')
+        '[structure]\nmesh_size = 0.2\nload_steps = 40\ndisplacement_cap = 0.05\n')
+    summary = json.loads((full_run / "summary.json").read_text())
+    summary["overrides"] = ["propagation.time_step=0.02"]
+    (full_run / "summary.json").write_text(json.dumps(summary))
     page, _ = report.render_report(full_run)
     section = page[page.index('id="verdict"'):page.index('id="stage-')]
     verdict = section[section.index("Numerical settings away"):]
     verdict = verdict[:verdict.index("</p>")]
-    assert "propagation.time_step = 0.02</code> (0.005 s by default)" in verdict
+    assert "propagation.time_step = 0.02</code> (0.005 s by default, set by --set)" in verdict
     assert "structure.mesh_size = 0.2</code> (0.1 m by default)" in verdict
+    # a default of 0 that stands for something else is said in the key's own words
+    assert ("structure.displacement_cap = 0.05</code> (30 times the first-yield displacement by "
+            "default)") in verdict
     assert "propagation.mesh_size" not in verdict      # at its default
     assert "density" not in verdict and "load_steps" not in verdict

@@ -268,7 +268,8 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
                             f"stiffness; collapse when the demand exceeds it"),
         elastic_criterion=(f"elastic while the demand is below the structural yield force, where "
                            f"the secant stiffness has dropped by "
-                           f"{case.section('structure')['yield_secant_drop']:g} of the initial"),
+                           f"{100 * case.section('structure')['yield_secant_drop']:g} % of the "
+                           f"initial stiffness"),
         mesh_triangles=info.n_triangles,
         member_diagrams=member_diagrams(case, raw),
         governing_load=loads[governing].name,
