@@ -47,11 +47,11 @@ def budget_until_front(folder: Path, z_front: float = 4.0) -> dict:
 
     hist = energy_history(folder)
     force = read_csv(folder / "force.csv")
-    z = np.array(force["front"]) / WIDTH
+    z = np.array(force["front_m"]) / WIDTH
     k = int(np.argmax(z >= z_front)) if (z >= z_front).any() else len(z) - 1
-    released = hist["potential_released"][k]
-    return {"T": hist["t"][k] * math.sqrt(2 * 9.81 / WIDTH),
-            **{key: hist[key][k] / released for key in
+    released = hist["potential_released_J_per_m"][k]
+    return {"T": hist["t_s"][k] * math.sqrt(2 * 9.81 / WIDTH),
+            **{key: hist[key + "_J_per_m"][k] / released for key in
                ("kinetic", "numerical_dissipation", "time_stepping_dissipation", "residual",
                 "viscous_dissipation", "correction_work")}}
 

@@ -93,7 +93,7 @@ def run_sweep(work: Path, angles, timeout: float = 300.0, **case) -> list:
             continue
         r["hydrostatic"] = hydrostatic_deposit(ang, case.get("runout", 0.3), r["area_initial"])
         f = read_csv(folder / "force.csv")
-        r["history"] = (f["t"], f["force"])
+        r["history"] = (f["t_s"], f["force_N_per_m"])
         r["mu"], r["beta"] = params["propMuS"], max(params["propLineSlip"])
         rows.append((ang, r, params))
     return rows

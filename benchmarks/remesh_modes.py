@@ -26,6 +26,7 @@ sys.path.insert(0, str(ROOT))
 from orchestrator import freefem  # noqa: E402
 from orchestrator.case import load_case  # noqa: E402
 from orchestrator.stages import propagation  # noqa: E402
+from orchestrator.tables import read_table  # noqa: E402
 
 MODES = ("boundary", "hybrid", "retriangulate", "adapt", "none")
 HYDROSTATIC = 51.5  # N/m: the flume's 0.03 m2 at rest on its 0.3 m runout, rho = 1379 kg/m3
@@ -41,9 +42,9 @@ def run_mode(mode: str, h: float, folder: Path) -> dict:
     except freefem.FreeFemError as exc:
         return {"mode": mode, "stopped": str(exc).split("(raw")[0][:110],
                 "wall_time": time.monotonic() - t0}
-    data = np.genfromtxt(folder / "force.csv", delimiter=",", names=True)
-    rest = data["t"] >= data["t"][-1] - 0.5
-    force = data["force"][rest]
+    data = read_table(folder / "force.csv")
+    rest = data["t_s"] >= data["t_s"][-1] - 0.5
+    force = data["force_N_per_m"][rest]
     area0 = fig["area_initial"]
     return {"mode": mode, "fig": fig, "wall_time": time.monotonic() - t0,
             "drift": fig["raw_mass_drift"], "remesh_drift": fig["area_budget"]["remesh"] / area0,

@@ -24,6 +24,8 @@ import shapely
 from shapely.geometry import LineString, Point, Polygon
 from shapely.geometry.polygon import orient
 
+from .tables import read_table
+
 Coordinates = Sequence[Sequence[float]]
 
 
@@ -185,17 +187,17 @@ def trailing_force_average(t, force, dt, window: float) -> np.ndarray:
     return out
 
 
-def _read_wall_pressure(wall_pressure_csv):
-    data = np.genfromtxt(wall_pressure_csv, delimiter=",", names=True, ndmin=1)
-    if data.size == 0:
+def _read_wall_pressure(wall_pressure_csv) -> dict[str, np.ndarray]:
+    data = read_table(wall_pressure_csv)
+    if data["step"].size == 0:
         raise ValueError(f"{wall_pressure_csv}: no step in contact with the wall")
     return data
 
 
 def _window_profile(data, window_end: float, window: float, n_heights: int
                     ) -> tuple[np.ndarray, np.ndarray]:
-    """windowed_wall_pressure on the rows of wall_pressure.csv already read."""
-    t = np.asarray(data["t"], float)
+    """windowed_wall_pressure on the columns of wall_pressure.csv already read."""
+    t = data["t_s"]
     tol = 1e-9 * max(1.0, abs(window_end))
     if window > 0:
         chosen = (t > window_end - window + tol) & (t <= window_end + tol)
@@ -204,18 +206,19 @@ def _window_profile(data, window_end: float, window: float, n_heights: int
     if not chosen.any():  # the window holds no step: the step nearest window_end
         chosen = np.isclose(t, t[np.argmin(abs(t - window_end))], rtol=0.0, atol=tol)
     steps = np.unique(data["step"][chosen])
-    top = float(np.max(data["height"][chosen]))
+    top = float(np.max(data["height_m"][chosen]))
     grid = np.linspace(0.0, top, n_heights)
     total = np.zeros_like(grid)
     weight = 0.0
     for step in steps:
-        rows = data[data["step"] == step]
-        order = np.argsort(rows["height"])
-        h, p = rows["height"][order], rows["pressure"][order]
+        rows = data["step"] == step
+        order = np.argsort(data["height_m"][rows])
+        h, p = data["height_m"][rows][order], data["pressure_Pa"][rows][order]
         profile = np.interp(grid, h, p, left=0.0, right=0.0)
         profile[grid > h[-1] + 1e-12] = 0.0
-        total += rows["dt"][0] * profile
-        weight += rows["dt"][0]
+        dt = data["dt_s"][rows][0]
+        total += dt * profile
+        weight += dt
     return grid, total / weight
 
 
@@ -224,7 +227,7 @@ def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
     """The wall pressure averaged over the force window that gives the windowed peak.
 
     ``wall_pressure_csv`` holds the propagation solver's wall nodes at every step in contact
-    (step, t [s], dt [s], height [m], pressure [Pa]); the average is weighted by the time steps
+    (step, t_s, dt_s, height_m, pressure_Pa); the average is weighted by the time steps
     over the steps with window_end - window < t <= window_end, the same trailing window as the
     windowed peak force, and a step's pressure is 0 where the wall is dry (above its highest wet
     node, below its lowest: a hole at the wall's base carries no load), so that the table's force
@@ -281,10 +284,10 @@ def impact_load_candidates(force_csv, wall_pressure_csv, window: float, peak_tim
                              [float(h) for h in heights], [float(p) for p in pressures])
 
     out = [candidate("windowed peak", peak_time)]
-    hist = np.genfromtxt(force_csv, delimiter=",", names=True, ndmin=1)
+    hist_t = read_table(force_csv)["t_s"]
     in_contact = set(int(k) for k in np.unique(data["step"]))  # row i of force.csv is step i + 1
-    windows = [candidate("largest moment", float(hist["t"][i]))
-               for i in range(len(hist)) if i + 1 in in_contact]
+    windows = [candidate("largest moment", float(hist_t[i]))
+               for i in range(len(hist_t)) if i + 1 in in_contact]
     if windows:
         largest = max(windows, key=lambda c: c.moment)
         if abs(largest.window_end - peak_time) > 1e-9 * max(1.0, peak_time):
@@ -302,9 +305,9 @@ def wall_pressure_at_peak(folder, peak_force: float) -> tuple[list[float], list[
     path = folder / "pressure_at_windowed_peak.csv"
     if not path.is_file():
         path = folder / "pressure_at_peak.csv"
-    data = np.genfromtxt(path, delimiter=",", names=True, ndmin=1)
-    heights = [float(h) for h in np.atleast_1d(data["height"])]
-    pressures = [max(0.0, float(p)) for p in np.atleast_1d(data["pressure"])]
+    data = read_table(path)
+    heights = [float(h) for h in data["height_m"]]
+    pressures = [max(0.0, float(p)) for p in data["pressure_Pa"]]
     return heights, pressures, float(peak_force)
 
 

@@ -15,6 +15,7 @@ import numpy as np  # noqa: E402
 from .case import Case  # noqa: E402
 from .coupling import trailing_force_average  # noqa: E402
 from .stages.base import StageResult  # noqa: E402
+from .tables import read_table  # noqa: E402
 
 
 def _save(fig, path: Path, dpi: int = 120) -> Path:
@@ -263,18 +264,19 @@ def _lines(ax, case: Case, result: StageResult) -> None:
 
 def plot_force_history(case: Case, result: StageResult) -> Path:
     """Like the paper's Figures 7 and 10a: impact force on the wall against time."""
-    data = np.genfromtxt(result.folder / "force.csv", delimiter=",", names=True)
+    data = read_table(result.folder / "force.csv")
+    t, force = data["t_s"], data["force_N_per_m"]
     fig_data = result.figures
     fig, ax = plt.subplots(figsize=(7, 4))
     # in kN/m, or N/m for a laboratory flume below 1 kN/m (as the report's tables)
-    small = np.nanmax(np.abs(data["force"]), initial=0.0) < 1e3
+    small = np.nanmax(np.abs(force), initial=0.0) < 1e3
     scale, unit = (1.0, "N/m") if small else (1e-3, "kN/m")
-    ax.plot(data["t"], data["force"] * scale, lw=0.8, color="C0", label="pressure force")
-    ax.plot(data["t"], data["viscous"] * scale, lw=0.8, color="C2", label="viscous part")
+    ax.plot(t, force * scale, lw=0.8, color="C0", label="pressure force")
+    ax.plot(t, data["viscous_N_per_m"] * scale, lw=0.8, color="C2", label="viscous part")
     window = case.section("propagation")["force_window"]
-    if window > 0 and len(data) > 2:
-        smooth = trailing_force_average(data["t"], data["force"], data["dt"], window)
-        ax.plot(data["t"], smooth * scale, color="C3", label=f"trailing average {window:g} s")
+    if window > 0 and len(t) > 2:
+        smooth = trailing_force_average(t, force, data["dt_s"], window)
+        ax.plot(t, smooth * scale, color="C3", label=f"trailing average {window:g} s")
     if fig_data.get("peak_time") is not None:
         ax.axvline(fig_data["peak_time"], color="grey", ls=":")
     ax.set_xlabel("time [s]")
@@ -290,18 +292,18 @@ def plot_force_history(case: Case, result: StageResult) -> Path:
 def plot_pressure_at_peak(case: Case, result: StageResult) -> Path | None:
     """Like the paper's Figure 10b: pressure along the impacted wall at the peak, raw and
     averaged over the force window (the latter is the structure's load)."""
-    raw = np.genfromtxt(result.folder / "pressure_at_peak.csv", delimiter=",", names=True, ndmin=1)
+    raw = read_table(result.folder / "pressure_at_peak.csv")
     windowed_path = result.folder / "pressure_at_windowed_peak.csv"
-    if raw.size < 2 and not windowed_path.is_file():
+    if raw["height_m"].size < 2 and not windowed_path.is_file():
         return None
     fig, ax = plt.subplots(figsize=(4.5, 5))
     if windowed_path.is_file():
-        avg = np.genfromtxt(windowed_path, delimiter=",", names=True, ndmin=1)
-        ax.fill_betweenx(avg["height"], 0, avg["pressure"] / 1e3, color="orange", alpha=0.6,
+        avg = read_table(windowed_path)
+        ax.fill_betweenx(avg["height_m"], 0, avg["pressure_Pa"] / 1e3, color="orange", alpha=0.6,
                          label=f"mean over {case.section('propagation')['force_window']:g} s "
                                "(structure load)")
-    if raw.size >= 2:
-        ax.plot(raw["pressure"] / 1e3, raw["height"], color="C0", marker=".",
+    if raw["height_m"].size >= 2:
+        ax.plot(raw["pressure_Pa"] / 1e3, raw["height_m"], color="C0", marker=".",
                 label=f"raw peak, t = {result.figures.get('peak_time', float('nan')):.3g} s")
     ax.set_xlabel("pressure [kPa]")
     ax.set_ylabel("height above the wall base [m]")

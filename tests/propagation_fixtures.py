@@ -7,7 +7,6 @@ slip = Navier slip coefficient beta [Pa s/m] of a frictionless line (tangential 
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -16,6 +15,7 @@ from pathlib import Path
 from orchestrator.case import PROP_ADVANCED
 from orchestrator.freefem import FreeFemError, run_script, write_params
 from orchestrator.stages.propagation import REMESH_CODES, advanced_params
+from orchestrator.tables import read_table
 
 FRICTIONAL, FRICTIONLESS = 0, 1
 
@@ -86,9 +86,12 @@ def run_propagation(workdir: Path, params: dict, timeout: float = 300.0,
 
 
 def read_csv(path: Path) -> dict[str, list[float]]:
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    return {k: [float(r[k]) for r in rows] for k in (rows[0].keys() if rows else [])}
+    """The columns of one of the stage's CSV tables by their names with units (``t_s``,
+    ``force_N_per_m``: orchestrator/tables.py); {} when it has no row."""
+    columns = read_table(path)
+    if not any(len(c) for c in columns.values()):
+        return {}
+    return {k: c.tolist() for k, c in columns.items()}
 
 
 # ------------------------------------------------------------------------------------------
@@ -139,8 +142,8 @@ def film_in_slope_frame(folder: Path, alpha_deg: float):
     import numpy as np
 
     nodes = read_csv(Path(folder) / "nodes_final.csv")
-    x, y = np.array(nodes["x"]), np.array(nodes["y"])
-    vx, vy = np.array(nodes["vx"]), np.array(nodes["vy"])
+    x, y = np.array(nodes["x_m"]), np.array(nodes["y_m"])
+    vx, vy = np.array(nodes["vx_m_per_s"]), np.array(nodes["vy_m_per_s"])
     a = math.radians(alpha_deg)
     t = np.array([math.cos(a), -math.sin(a)])
     n = np.array([math.sin(a), math.cos(a)])
@@ -220,15 +223,13 @@ def column_front(folder: Path, width: float, at_T) -> list[float]:
     import numpy as np
 
     force = read_csv(Path(folder) / "force.csv")
-    T = np.array(force["t"]) * math.sqrt(2 * 9.81 / width)
-    return [float(np.interp(s, T, np.array(force["front"]) / width)) for s in at_T]
+    T = np.array(force["t_s"]) * math.sqrt(2 * 9.81 / width)
+    return [float(np.interp(s, T, np.array(force["front_m"]) / width)) for s in at_T]
 
 
 def energy_history(folder: Path) -> dict[str, "np.ndarray"]:
-    """energy.csv of a run as arrays (J/m; t in s)."""
-    import numpy as np
-
-    return {k: np.array(v) for k, v in read_csv(Path(folder) / "energy.csv").items()}
+    """energy.csv of a run as arrays, by the columns' names (``t_s``, ``kinetic_J_per_m``, ...)."""
+    return read_table(Path(folder) / "energy.csv")
 
 
 def sliding_block(angle_deg=20.0, length=0.4, height=0.1, h=0.025, mu=50.0, rho=1000.0,

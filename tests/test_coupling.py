@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 from shapely.geometry import LineString, Point, Polygon
 
-from orchestrator import coupling
+from orchestrator import coupling, tables
 
 GROUND = LineString([(0, 22), (20, 22), (36, 12), (60, 12)])
 # A slip from the head at x = 22 to the toe at x = 35 (both on the ground surface).
@@ -95,9 +95,11 @@ def test_ground_lines_take_the_ground_condition_and_the_building_keeps_its_own()
         coupling.scene_boundary(GROUND, FAILURE, [], MEMBERS, 45.0, 5.0, ground_condition="ice")
 
 
-def _wall_csv(path, rows):
-    path.write_text("step,t,dt,height,pressure\n" + "".join(
-        f"{s},{t},{dt},{h},{p}\n" for s, t, dt, h, p in rows))
+def _wall_csv(path, rows, old=False):
+    """wall_pressure.csv of ``rows`` (step, t, dt, height, pressure); ``old``: with the bare
+    column names of a run folder written before the units were added to them."""
+    head = "step,t,dt,height,pressure" if old else tables.header("wall_pressure.csv")
+    path.write_text(head + "\n" + "".join(f"{s},{t},{dt},{h},{p}\n" for s, t, dt, h, p in rows))
     return path
 
 
@@ -131,21 +133,23 @@ def test_trailing_force_average_is_the_time_weighted_mean_of_the_last_window():
         (1 + 2 + 6 + 0) / 0.6)
 
 
-def _two_instant_flow(folder):
+def _two_instant_flow(folder, old=False):
     """A flow folder whose force history has two instants: steps of 0.1 s, a 0.1 s force
     window; step 3 has the larger force (100 N/m) with its pressure low on a 2 m wall (a
     triangle from the base), step 5 nearly as much (95 N/m) high on the wall (a triangle from
-    the top)."""
+    the top). ``old``: the bare column names of a run folder written before the units."""
     folder.mkdir()
     forces = [10.0, 40.0, 100.0, 50.0, 95.0, 20.0]
-    (folder / "force.csv").write_text("t,force,viscous,contact_length,area,front,dt,dt_limit,max_speed\n" + "".join(
+    head = ("t,force,viscous,contact_length,area,front,dt,dt_limit,max_speed" if old
+            else tables.header("force.csv"))
+    (folder / "force.csv").write_text(head + "\n" + "".join(
         f"{0.1 * (k + 1):.1f},{f},0,2,1,0,0.1,0.1,0\n" for k, f in enumerate(forces)))
     rows = []
     for k, f in enumerate(forces):
         step, t = k + 1, 0.1 * (k + 1)
         ends = (0.0, f) if step == 5 else (f, 0.0)
         rows += [(step, f"{t:.1f}", 0.1, 0.0, ends[0]), (step, f"{t:.1f}", 0.1, 2.0, ends[1])]
-    _wall_csv(folder / "wall_pressure.csv", rows)
+    _wall_csv(folder / "wall_pressure.csv", rows, old)
     return folder
 
 
@@ -166,6 +170,23 @@ def test_load_candidates_are_the_windowed_peak_and_the_largest_moment(tmp_path):
     alone = coupling.impact_load_candidates(flow / "force.csv", flow / "wall_pressure.csv",
                                             0.1, 0.5, n_heights=5)
     assert [c.name for c in alone] == ["windowed peak"]
+
+
+def test_an_older_run_folder_with_bare_column_names_hands_over_the_same_load(tmp_path):
+    """A propagation folder written before the columns carried their units (t, force, height,
+    pressure, ...) gives the same load candidates and wall pressure table as a current one."""
+    new, old = _two_instant_flow(tmp_path / "new"), _two_instant_flow(tmp_path / "old", old=True)
+    found = {}
+    for name, flow in (("new", new), ("old", old)):
+        found[name] = coupling.impact_load_candidates(flow / "force.csv",
+                                                      flow / "wall_pressure.csv",
+                                                      window=0.1, peak_time=0.3, n_heights=5)
+    assert found["old"] == found["new"] and len(found["new"]) == 2
+    (new / "pressure_at_peak.csv").write_text(tables.header("pressure_at_peak.csv")
+                                              + "\n0,1000\n1.5,-2\n")
+    (old / "pressure_at_peak.csv").write_text("height,pressure\n0,1000\n1.5,-2\n")
+    for flow in (new, old):
+        assert coupling.wall_pressure_at_peak(flow, 500.0) == ([0.0, 1.5], [1000.0, 0.0], 500.0)
 
 
 def test_a_hole_at_the_wall_base_carries_no_windowed_load(tmp_path):

@@ -69,3 +69,28 @@ def test_section_force_curves_are_told_apart(tmp_path, drawn):
     colours = {tuple(line.get_color()) if not isinstance(line.get_color(), str) else line.get_color()
                for line in fig.axes[0].get_lines()}
     assert len(colours) == 3   # the section in black, two cuts in two colours
+
+
+@pytest.mark.parametrize("old", [False, True], ids=["current", "older run folder"])
+def test_flow_figures_read_the_tables_with_and_without_units(tmp_path, drawn, old):
+    """The force history and the wall pressure figures draw the same lines from the tables as
+    written now (force_N_per_m, height_m, ...) and from a run folder written before the columns
+    carried their units (force, height, ...)."""
+    from orchestrator import tables
+
+    force = ("t,force,viscous,contact_length,area,front,dt,dt_limit,max_speed" if old
+             else tables.header("force.csv"))
+    profile = "height,pressure" if old else tables.header("pressure_at_peak.csv")
+    (tmp_path / "force.csv").write_text(force + "\n" + "".join(
+        f"{0.1 * k:.1f},{f},{f / 10},1,2,0,0.1,0.1,1\n" for k, f in enumerate([0, 400, 900, 500])))
+    (tmp_path / "pressure_at_peak.csv").write_text(profile + "\n0,2000\n1,0\n")
+    (tmp_path / "pressure_at_windowed_peak.csv").write_text(profile + "\n0,1500\n1,0\n")
+    case = SimpleNamespace(name="flume", section=lambda _: {"force_window": 0.2})
+    result = StageResult("propagation", tmp_path, {"peak_time": 0.2,
+                                                   "peak_impact_force_windowed": 700.0})
+    assert figures.plot_force_history(case, result).is_file()
+    assert figures.plot_pressure_at_peak(case, result).is_file()
+    history, wall = drawn[0].axes[0], drawn[1].axes[0]
+    assert [list(line.get_ydata()) for line in history.get_lines()[:2]] == \
+        [[0.0, 400.0, 900.0, 500.0], [0.0, 40.0, 90.0, 50.0]]
+    assert list(wall.get_lines()[0].get_xdata()) == [2.0, 0.0]   # kPa, the raw peak

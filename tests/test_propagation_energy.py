@@ -40,8 +40,8 @@ def test_budget_of_a_settling_column_closes_and_goes_into_viscous_shear(tmp_path
     assert e["viscous_dissipation"] > 0.8 * e["potential_released"]
     # the history ends where result.json does
     hist = energy_history(tmp_path / "box")
-    assert hist["kinetic"][-1] == pytest.approx(e["kinetic"], rel=1e-6)
-    assert hist["residual"][-1] == pytest.approx(e["residual"], rel=1e-6, abs=1e-9)
+    assert hist["kinetic_J_per_m"][-1] == pytest.approx(e["kinetic"], rel=1e-6)
+    assert hist["residual_J_per_m"][-1] == pytest.approx(e["residual"], rel=1e-6, abs=1e-9)
 
 
 def test_budget_of_a_block_sliding_on_a_slip_bed_closes_and_goes_into_the_bed(tmp_path):

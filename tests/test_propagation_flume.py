@@ -101,7 +101,7 @@ def test_wall_time_limit_stops_cleanly(tmp_path):
     assert 0 < r["t_end"] < 2.0
     assert r["wall_clock_time"] < 8.0
     force = read_csv(tmp_path / "wall" / "force.csv")
-    assert len(force["t"]) == r["steps"]
+    assert len(force["t_s"]) == r["steps"]
 
 
 @pytest.mark.slow

@@ -83,7 +83,7 @@ def test_the_compiled_step_solves_the_scripts_weak_form(tmp_path, name):
         folder = tmp_path / str(kernel)
         res = run_propagation(folder, dict(params, propStokesKernel=kernel))
         nodes = read_csv(folder / "nodes_final.csv")
-        runs[kernel] = (res, np.array([nodes["vx"], nodes["vy"], nodes["p"]]))
+        runs[kernel] = (res, np.array([nodes["vx_m_per_s"], nodes["vy_m_per_s"], nodes["p_Pa"]]))
     (r0, a0), (r1, a1) = runs[0], runs[1]
     assert r0["steps"] == r1["steps"] == 3
     scale = np.abs(a0).max(axis=1)

@@ -33,7 +33,7 @@ def test_settled_column_gives_hydrostatic_wall_force_within_3_percent(tmp_path):
     assert res["nodes_inside_max"] == 0
     assert abs(res["mass_error"]) < 0.01
     force = read_csv(tmp_path / "box" / "force.csv")
-    assert force["t"][-1] == pytest.approx(2.0)
+    assert force["t_s"][-1] == pytest.approx(2.0)
 
 
 def _notched_column(fill: float) -> dict:
@@ -135,7 +135,7 @@ def test_flume_conserves_area_within_1_percent(flume_run):
     assert budget["correction_max_displacement"] < 0.1 * 0.02
     # the history agrees: every logged area within 1 % of the initial one
     force = read_csv(f"{res['folder']}/force.csv")
-    assert max(abs(a / res["area_initial"] - 1) for a in force["area"]) < 0.01
+    assert max(abs(a / res["area_initial"] - 1) for a in force["area_m2"]) < 0.01
 
 
 def test_flume_hits_the_wall_and_records_the_impact(flume_run):
@@ -148,12 +148,12 @@ def test_flume_hits_the_wall_and_records_the_impact(flume_run):
     assert res["peak_impact_force_windowed"] <= res["peak_impact_force"] + 1e-9
     folder = res["folder"]
     force = read_csv(f"{folder}/force.csv")
-    assert len(force["t"]) == res["steps"]
-    assert max(force["force"]) == pytest.approx(res["peak_impact_force"])
+    assert len(force["t_s"]) == res["steps"]
+    assert max(force["force_N_per_m"]) == pytest.approx(res["peak_impact_force"])
     profile = read_csv(f"{folder}/pressure_at_peak.csv")
-    assert len(profile["height"]) >= 2
+    assert len(profile["height_m"]) >= 2
     # the profile integrates to the peak force (trapezoidal rule = exact for P1 pressure)
-    h, p = np.array(profile["height"]), np.array(profile["pressure"])
+    h, p = np.array(profile["height_m"]), np.array(profile["pressure_Pa"])
     assert np.trapezoid(p, h) == pytest.approx(res["peak_impact_force"], rel=0.02)
     depth = p[0] / (1379.0 * G)
     assert res["peak_impact_force"] == pytest.approx(1379.0 * G * depth**2 / 2, rel=0.25)
@@ -187,12 +187,12 @@ def test_viscous_current_on_a_no_slip_incline_follows_huppert(tmp_path):
     nodes = read_csv(folder / "nodes_final.csv")
     incline = np.array(nodes["line"]) == 1              # flume()'s second line
     assert incline.sum() >= 10
-    speed = np.hypot(np.array(nodes["vx"]), np.array(nodes["vy"]))
+    speed = np.hypot(np.array(nodes["vx_m_per_s"]), np.array(nodes["vy_m_per_s"]))
     assert np.max(speed[incline]) < 1e-6
     force = read_csv(folder / "force.csv")
-    t = np.array(force["t"])
+    t = np.array(force["t_s"])
     rear = -(travel + box_length)                        # the block's rear along the incline
-    front = np.array(force["front"]) - rear              # the front direction is the incline's
+    front = np.array(force["front_m"]) - rear              # the front direction is the incline's
     k = 9 * res["area_initial"] ** 2 * G * math.sin(math.radians(angle)) / (4 * mu / rho)
     at = {s: front[np.argmin(np.abs(t - s))] for s in (1.0, 2.0, 3.0)}
     for s, x in at.items():

@@ -9,6 +9,7 @@ import pytest
 from orchestrator.case import CaseError, load_case
 from orchestrator.coupling import trailing_force_average
 from orchestrator.stages import propagation
+from orchestrator.tables import read_table
 
 from conftest import CASES
 from propagation_fixtures import hydrostatic_deposit
@@ -63,8 +64,8 @@ def test_wall_refinement_makes_the_mesh_finer_at_the_wall_only(tmp_path):
         case = load_case(CASES / "flume-45" / "case.toml", base + extra)
         fig = propagation.run(case, tmp_path / name).figures
         assert fig["checks"]["ok"], (name, fig.get("warnings"))
-        nodes = np.genfromtxt(tmp_path / name / "nodes_final.csv", delimiter=",", names=True)
-        wall = np.sort(nodes["y"][np.abs(nodes["x"] - 0.3) < 1e-6])
+        nodes = read_table(tmp_path / name / "nodes_final.csv")
+        wall = np.sort(nodes["y_m"][np.abs(nodes["x_m"] - 0.3) < 1e-6])
         runs[name] = (fig, np.diff(wall))
     assert np.max(runs["refined"][1]) < 1.5 * 0.02 < np.min(runs["uniform"][1])
     assert len(runs["refined"][1]) > len(runs["uniform"][1])
@@ -162,8 +163,8 @@ def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, val
     assert result.figures[figure] == pytest.approx(cal["trials"][0][figure])
     assert result.figures[figure] == pytest.approx(value, rel=0.05)
     # the force figure's trailing average peaks at the solver's windowed peak
-    data = np.genfromtxt(tmp_path / "flow" / "force.csv", delimiter=",", names=True)
-    average = trailing_force_average(data["t"], data["force"], data["dt"],
+    data = read_table(tmp_path / "flow" / "force.csv")
+    average = trailing_force_average(data["t_s"], data["force_N_per_m"], data["dt_s"],
                                      case.section("propagation")["force_window"])
     assert average.max() == pytest.approx(result.figures["peak_impact_force_windowed"], rel=0.01)
 

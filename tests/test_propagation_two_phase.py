@@ -21,15 +21,16 @@ def test_equal_phases_reproduce_the_one_phase_force_history(tmp_path):
     assert one["peak_impact_force"] > 1000.0          # a real dynamic load (hydrostatic 785 N/m)
     assert two["peak_impact_force"] == pytest.approx(one["peak_impact_force"], rel=0.01)
     f1, f2 = read_csv(tmp_path / "one" / "force.csv"), read_csv(tmp_path / "two" / "force.csv")
-    assert len(f1["t"]) == len(f2["t"]) == one["steps"]
-    assert np.allclose(f1["t"], f2["t"], rtol=0, atol=1e-9)
+    assert len(f1["t_s"]) == len(f2["t_s"]) == one["steps"]
+    assert np.allclose(f1["t_s"], f2["t_s"], rtol=0, atol=1e-9)
     # the whole history within 1 % of the peak (measured: identical to 12 digits)
-    diff = np.abs(np.array(f1["force"]) - np.array(f2["force"]))
+    diff = np.abs(np.array(f1["force_N_per_m"]) - np.array(f2["force_N_per_m"]))
     assert diff.max() < 0.01 * one["peak_impact_force"]
     assert abs(two["mass_error"]) < 0.01
     # the phases did not separate: the final velocities of the two runs agree node by node
     n1, n2 = read_csv(tmp_path / "one" / "nodes_final.csv"), read_csv(tmp_path / "two" / "nodes_final.csv")
-    assert np.allclose(n1["vx"], n2["vx"], atol=1e-6) and np.allclose(n1["vy"], n2["vy"], atol=1e-6)
+    assert np.allclose(n1["vx_m_per_s"], n2["vx_m_per_s"], atol=1e-6)
+    assert np.allclose(n1["vy_m_per_s"], n2["vy_m_per_s"], atol=1e-6)
 
 
 def test_drag_free_phases_with_different_density_do_separate(tmp_path):

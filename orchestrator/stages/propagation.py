@@ -3,11 +3,12 @@
 Result figures (units): peak_impact_force and peak_impact_force_windowed [N/m], peak_time,
 arrival_time [s], residual_force [N/m], mass_error [-], volume_correction_total [-],
 n_remeshings, nodes_inside_max, checks {...}, equivalent_viscosity [Pa s] (and the Bingham
-calibration when used), plus every field of result.json. Files: force.csv (t, force, viscous,
-contact_length, area, front, dt, ...), pressure_at_peak.csv (height above the wall base [m],
-pressure [Pa] at the raw peak), pressure_at_windowed_peak.csv (the same, averaged over the force
-window of the windowed peak: the structure's load), wall_pressure.csv (every step in contact),
-flow.pvd + flow_*.vtu.
+calibration when used), plus every field of result.json. Files (the CSV columns named with
+their units, orchestrator/tables.py): force.csv (t_s, force_N_per_m, viscous_N_per_m,
+contact_length_m, area_m2, front_m, dt_s, ...), pressure_at_peak.csv (height_m above the wall
+base, pressure_Pa at the raw peak), pressure_at_windowed_peak.csv (the same, averaged over the
+force window of the windowed peak: the structure's load), wall_pressure.csv (every step in
+contact), flow.pvd + flow_*.vtu.
 """
 from __future__ import annotations
 
@@ -18,7 +19,7 @@ from pathlib import Path
 
 from shapely.geometry import Polygon
 
-from .. import calibration, freefem, rheology
+from .. import calibration, freefem, rheology, tables
 from ..case import Case, CaseError, Problem
 from ..coupling import BoundaryLine, line_params, windowed_wall_pressure
 from .base import StageResult, read_result_json
@@ -234,7 +235,7 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
             folder / "wall_pressure.csv", raw["peak_windowed_time"],
             float(case.section("propagation")["force_window"]))
         with open(folder / "pressure_at_windowed_peak.csv", "w") as out:
-            out.write("height,pressure\n")
+            out.write(tables.header("pressure_at_windowed_peak.csv") + "\n")
             out.writelines(f"{h:.10g},{p:.10g}\n" for h, p in zip(heights, pressures))
         files["pressure_at_windowed_peak"] = "pressure_at_windowed_peak.csv"
     checks = raw.get("checks", {})

@@ -13,7 +13,6 @@
 """
 from __future__ import annotations
 
-import csv
 import json
 import math
 import os
@@ -25,6 +24,7 @@ import numpy as np
 from shapely.geometry import Point, Polygon
 
 from orchestrator.case import toml_value
+from orchestrator.tables import read_table
 
 #: set SLIDEPM_EXTREMES_LOG=FILE to log every run's outcome (variant, outcome, time) as JSON lines
 OUTCOMES = os.environ.get("SLIDEPM_EXTREMES_LOG")
@@ -133,20 +133,18 @@ def flume_solid(lines: list[dict], depth: float = 3.0) -> Polygon:
 
 def nodes_inside(solid: Polygon, nodes_csv: Path, tol: float) -> int:
     """Fluid nodes of ``nodes_final.csv`` more than ``tol`` inside the solid."""
-    with open(nodes_csv) as f:
-        rows = list(csv.DictReader(f))
+    nodes = read_table(nodes_csv)
     boundary = solid.exterior
-    return sum(1 for r in rows
-               if solid.contains(p := Point(float(r["x"]), float(r["y"])))
+    return sum(1 for x, y in zip(nodes["x_m"], nodes["y_m"])
+               if solid.contains(p := Point(float(x), float(y)))
                and boundary.distance(p) > tol)
 
 
 def read_columns(path: Path) -> dict[str, np.ndarray]:
-    with open(path) as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
-        return {}
-    return {k: np.array([float(r[k]) for r in rows]) for k in rows[0]}
+    """The columns of one of the propagation stage's CSV tables by their names with units
+    (orchestrator/tables.py); {} when it has no row."""
+    columns = read_table(path)
+    return columns if any(len(c) for c in columns.values()) else {}
 
 
 # ---------------------------------------------------------------------------------------------

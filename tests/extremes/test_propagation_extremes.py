@@ -95,7 +95,7 @@ def verify_claims(fig, folder, case) -> list[str]:
     if abs(a0 / released - 1) > 1e-4:
         wrong.append(f"initial mesh area {a0} is not the released polygon's {released}")
     if checks["mass_within_1pct"]:
-        logged = history["area"] if history else np.array([a0])
+        logged = history["area_m2"] if history else np.array([a0])
         worst = max(float(np.max(np.abs(logged / a0 - 1))),
                     abs(fig["area_min"] / a0 - 1), abs(fig["area_max"] / a0 - 1))
         final = abs(fig["area_final"] / a0 - 1)
@@ -114,8 +114,8 @@ def verify_claims(fig, folder, case) -> list[str]:
         # as the solver defines it: the wall cannot pull the fluid, so the total normal force
         # (pressure + viscous) stays above -5 % of its largest value; the pressure part alone
         # may not (a viscous mass stopping at the wall, or a step cut to 1e-7 s before a stop)
-        f = history["force"] if history else np.zeros(1)
-        total = f + history["viscous"] if history else np.zeros(1)
+        f = history["force_N_per_m"] if history else np.zeros(1)
+        total = f + history["viscous_N_per_m"] if history else np.zeros(1)
         peak = fig["peak_impact_force"]
         if not (np.all(np.isfinite(total)) and peak >= 0 and fig["residual_force"] >= 0
                 and fig["peak_impact_force_windowed"] >= 0 and total.min() >= -0.05 * total.max()
@@ -140,7 +140,7 @@ def check_files(fig, folder, case) -> list[str]:
         problems.append(f"checks not all recorded: {fig.get('checks')}")
         return problems
     if history:   # the step never exceeds the automatic limit nor the requested step
-        dt, limit = history["dt"], history["dt_limit"]
+        dt, limit = history["dt_s"], history["dt_limit_s"]
         if not (np.all(dt <= limit * (1 + 1e-9))
                 and np.all(dt <= case.section("propagation")["time_step"] * (1 + 1e-12))):
             problems.append(f"a step above the limit: dt max {dt.max()}")
@@ -213,11 +213,11 @@ def test_propagation_extreme_finishes_with_checks_or_says_why(name, tmp_path):
         # of its element (the redo threshold) in a step; the longest edge stays below 2 h (the
         # remeshing's stretch trigger)
         hist = read_columns(folder / "force.csv")
-        assert (hist["dt"] <= hist["dt_limit"] * (1 + 1e-9)).all()
-        moving = hist["max_speed"] > 0.1
-        assert moving.sum() > 10 and hist["dt"][moving].max() < 0.1, hist["dt"][moving].max()
+        assert (hist["dt_s"] <= hist["dt_limit_s"] * (1 + 1e-9)).all()
+        moving = hist["max_speed_m_per_s"] > 0.1
+        assert moving.sum() > 10 and hist["dt_s"][moving].max() < 0.1, hist["dt_s"][moving].max()
         prop = case.section("propagation")
-        travel = hist["max_speed"] * hist["dt"]
+        travel = hist["max_speed_m_per_s"] * hist["dt_s"]
         assert travel.max() <= 1.5 * prop["move_fraction"] * 2 * prop["mesh_size"], travel.max()
     if "drag 1e9" in name:
         # K' = 1e9 kg/(m3 s) ties the phases: one velocity
@@ -229,9 +229,9 @@ def test_propagation_extreme_finishes_with_checks_or_says_why(name, tmp_path):
 
 def _max_speed_at(folder, t_probe):
     cols = read_columns(folder / "force.csv")
-    i = min(int(np.searchsorted(cols["t"], t_probe - 1e-9)), len(cols["t"]) - 1)
-    assert abs(cols["t"][i] - t_probe) < 1e-6, cols["t"][-3:]
-    return float(cols["max_speed"][i])
+    i = min(int(np.searchsorted(cols["t_s"], t_probe - 1e-9)), len(cols["t_s"]) - 1)
+    assert abs(cols["t_s"][i] - t_probe) < 1e-6, cols["t_s"][-3:]
+    return float(cols["max_speed_m_per_s"][i])
 
 
 def test_time_stepping_converges(tmp_path):
