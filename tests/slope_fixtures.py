@@ -14,6 +14,7 @@ from typing import Iterable, Mapping
 import numpy as np
 
 from orchestrator import freefem
+from orchestrator.tables import bare_name
 
 GROUND, BASE, LEFT, RIGHT, FOOTING = 1, 2, 3, 4, 5
 
@@ -246,9 +247,11 @@ def run_slope(workdir: Path, mesh_builder, params: Mapping, timeout: float = 120
 
 
 def read_quadrature(workdir: Path) -> dict[str, np.ndarray]:
-    """stress_qp.csv as columns."""
+    """stress_qp.csv as columns, by their names without the unit (``y`` for ``y_m``, ``syy`` for
+    ``syy_Pa``, ``weight`` for ``weight_m2``)."""
     data = np.genfromtxt(Path(workdir) / "stress_qp.csv", delimiter=",", names=True)
-    return {name: np.asarray(data[name]) for name in data.dtype.names}
+    assert data.dtype.names[:4] == ("x_m", "y_m", "weight_m2", "sxx_Pa"), data.dtype.names
+    return {bare_name(name): np.asarray(data[name]) for name in data.dtype.names}
 
 
 # ---------------------------------------------------------------------------------------------

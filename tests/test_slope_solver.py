@@ -324,10 +324,10 @@ def test_infinite_slope_water_rise(tmp_path):
     # outputs of a failure: both fields and the jump table
     work = Path(r["_workdir"])
     jump = np.genfromtxt(work / "displacement_jump.csv", delimiter=",", names=True)
-    assert jump.dtype.names == ("x", "y", "ux_jump", "uy_jump", "jump")
+    assert jump.dtype.names == ("x_m", "y_m", "ux_jump_m", "uy_jump_m", "jump_m")
     # the strip slides as a block over the base: the jump grows from the base to the top
-    top = jump["jump"][jump["y"] > 0.9 * H_STRIP].mean()
-    bottom = jump["jump"][jump["y"] < 0.05 * H_STRIP].mean()
+    top = jump["jump_m"][jump["y_m"] > 0.9 * H_STRIP].mean()
+    bottom = jump["jump_m"][jump["y_m"] < 0.05 * H_STRIP].mean()
     assert top > 10 * bottom and top > 0
 
 
@@ -382,13 +382,13 @@ def test_slope_water_rise_with_seepage(tmp_path):
     for name in ("slope_converged.vtu", "slope_diverged.vtu", "displacement_jump.csv"):
         assert (work / name).is_file()
     jump = np.genfromtxt(work / "displacement_jump.csv", delimiter=",", names=True)
-    moving = jump[jump["jump"] > 0.1 * jump["jump"].max()]
+    moving = jump[jump["jump_m"] > 0.1 * jump["jump_m"].max()]
     run = 10.0 / math.tan(math.radians(26.57))
     assert len(moving) > 20
-    assert moving["x"].min() > 20.0 - 10.0 and moving["x"].max() < 20.0 + run + 10.0
-    assert moving["y"].min() > -6.0
-    still = jump[(jump["x"] < 5.0) | (jump["y"] < -8.0)]
-    assert still["jump"].max() < 0.05 * jump["jump"].max()
+    assert moving["x_m"].min() > 20.0 - 10.0 and moving["x_m"].max() < 20.0 + run + 10.0
+    assert moving["y_m"].min() > -6.0
+    still = jump[(jump["x_m"] < 5.0) | (jump["y_m"] < -8.0)]
+    assert still["jump_m"].max() < 0.05 * jump["jump_m"].max()
     import meshio
 
     mesh = meshio.read(work / "slope_diverged.vtu")
@@ -458,7 +458,7 @@ def test_two_layer_slope_mechanism_stays_in_weak_layer(tmp_path):
     fs = 0.5 * (r["factor_of_safety_converged"] + r["factor_of_safety_diverged"])
     assert abs(fs - 1.259) / 1.259 < 0.03, fs
     jump = np.genfromtxt(Path(r["_workdir"]) / "displacement_jump.csv", delimiter=",", names=True)
-    assert jump["jump"][jump["y"] < -1.5].max() < 1e-3 * jump["jump"].max()
+    assert jump["jump_m"][jump["y_m"] < -1.5].max() < 1e-3 * jump["jump_m"].max()
 
 
 def test_strong_slope_reaches_surface(tmp_path):
