@@ -12,7 +12,8 @@ import matplotlib.tri as mtri  # noqa: E402
 import meshio  # noqa: E402
 import numpy as np  # noqa: E402
 
-from .case import Case  # noqa: E402
+from . import geometry  # noqa: E402
+from .case import Case, slope_outline  # noqa: E402
 from .coupling import trailing_force_average  # noqa: E402
 from .stages.base import StageResult  # noqa: E402
 from .tables import read_table  # noqa: E402
@@ -40,6 +41,21 @@ def _layer_outlines(ax, case: Case) -> None:
         ax.plot(pts[:, 0], pts[:, 1], color="k", lw=0.8)
 
 
+def _external_water(ax, case: Case) -> None:
+    """The water standing against the slope (seepage.external_level): shaded between the ground
+    and its level, with the level dashed."""
+    level = case.section("seepage").get("external_level")
+    if level is None:
+        return
+    ground = np.asarray(geometry.ground_surface(slope_outline(case.data)).coords)
+    x = np.linspace(ground[:, 0].min(), ground[:, 0].max(), 600)
+    g = np.interp(x, ground[:, 0], ground[:, 1])
+    wet = g < level
+    ax.fill_between(x, g, level, where=wet, color="#5aa0ff", alpha=0.35, lw=0)
+    ax.plot(np.where(wet, x, np.nan), np.full_like(x, level), "--", color="#1f5fcc", lw=1.2,
+            label=f"water outside at {level:g} m")
+
+
 def plot_seepage(case: Case, result: StageResult) -> Path:
     """Total head colour map, phreatic line and seepage face: ``seepage.png``."""
     tri, data = _triangulation(result.folder / "seepage.vtu")
@@ -52,6 +68,7 @@ def plot_seepage(case: Case, result: StageResult) -> Path:
     if fig_data.get("phreatic_x"):
         ax.plot(fig_data["phreatic_x"], fig_data["phreatic_y"], color="#1f77ff", lw=2,
                 label="phreatic line (pore pressure 0)")
+    _external_water(ax, case)
     face = data.get("seepage_face")
     if face is not None and np.any(face > 0.5):
         sel = face > 0.5
@@ -92,6 +109,7 @@ def plot_slope_mechanism(case: Case, result: StageResult) -> Path | None:
     if np.any(pore > 0) and np.any(pore < 0):
         ax.tricontour(tri, pore, levels=[0.0], colors="#1f77ff", linewidths=1.5)
         ax.plot([], [], color="#1f77ff", label="phreatic line")
+    _external_water(ax, case)
     polygon = result.figures.get("triggered_polygon") or []
     if polygon:
         poly = np.array(polygon)

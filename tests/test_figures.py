@@ -94,3 +94,17 @@ def test_flow_figures_read_the_tables_with_and_without_units(tmp_path, drawn, ol
     assert [list(line.get_ydata()) for line in history.get_lines()[:2]] == \
         [[0.0, 400.0, 900.0, 500.0], [0.0, 40.0, 90.0, 50.0]]
     assert list(wall.get_lines()[0].get_xdata()) == [2.0, 0.0]   # kPa, the raw peak
+
+
+def test_seepage_figure_shows_the_water_outside(tmp_path, drawn):
+    """seepage.external_level: the water against the slope is drawn up to its level, and named
+    in the legend; without the key nothing is drawn."""
+    from orchestrator.case import load_case
+    shutil.copy(ROOT / "tests" / "data" / "fields" / "seepage.vtu", tmp_path / "seepage.vtu")
+    path = ROOT / "cases" / "slope-2to1" / "case.toml"
+    result = StageResult("seepage", tmp_path, {"discharge_in": 1e-6})
+    for level, expected in ((None, False), (5.0, True)):
+        sets = [] if level is None else [f"seepage.external_level={level}"]
+        figures.plot_seepage(load_case(path, sets), result)
+        labels = [t.get_text() for t in drawn[-1].axes[0].get_legend().get_texts()]
+        assert any("water outside at 5 m" in label for label in labels) == expected, labels
