@@ -129,6 +129,20 @@ OUTPUTS: dict[str, list[Output]] = {
 }
 
 
+def unit_suffix(unit: str) -> str:
+    """A unit as a column-name suffix, as the stages' CSV files write it: ``N/m`` -> ``_N_per_m``,
+    ``Pa s`` -> ``_Pa_s``, ``m2`` -> ``_m2``; none for a dimensionless or unitless value."""
+    if unit in ("", "-", "SI"):
+        return ""
+    return "_" + unit.replace("/", "_per_").replace(" ", "_")
+
+
+def column_name(stage: str, key: str) -> str:
+    """``stage.key`` with its declared unit as a suffix (``structure.capacity_N``)."""
+    declared = {o.key: o.unit for o in OUTPUTS.get(stage, [])}
+    return f"{stage}.{key}{unit_suffix(declared.get(key, ''))}"
+
+
 def study_keys(stage: str) -> list[str]:
     """The stage's values `slidepm study` follows."""
     return [o.key for o in OUTPUTS.get(stage, []) if o.study]

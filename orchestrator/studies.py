@@ -20,8 +20,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Sequence
 
-from .case import CaseError, Problem, load_case, override_texts, parse_override
-from .outputs import study_keys
+from .case import SCHEMA, CaseError, Problem, load_case, override_texts, parse_override
+from .outputs import column_name as output_column, study_keys, unit_suffix
 
 #: Keys whose smaller value means a finer discretisation (the refinement direction).
 REFINING_KEYS = ("mesh_size", "size", "adapt_size", "wall_mesh_size", "water_rise_step",
@@ -307,6 +307,16 @@ def cost(run: StudyRun) -> float:
     return run.cpu_time if run.cpu_time > 0 else run.wall_time
 
 
+def setting_column(dotted: str) -> str:
+    """A swept case key with its unit as a suffix (``slope.mesh_size_m``), from the schema."""
+    parts = dotted.split(".")
+    section = SCHEMA.get(parts[0])
+    for part in parts[1:-1]:
+        section = section.subsections.get(part.split("[")[0]) if section else None
+    spec = section.keys.get(parts[-1]) if section else None
+    return dotted + (unit_suffix(spec.unit) if spec else "")
+
+
 def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun | None,
                   target: float) -> tuple[Path, Path]:
     names = sorted(errors)
@@ -314,8 +324,10 @@ def write_results(out: Path, runs: list[StudyRun], errors: dict, best: StudyRun 
     with open(csv_path, "w", newline="") as fh:
         writer = csv.writer(fh)
         settings = list(runs[0].settings) if runs else []
-        writer.writerow(["run", *settings, "status", "cpu_time_s", "wall_time_s", "peak_memory_mb",
-                         *names, *[f"{n}_rel_error" for n in names], "damage_class", "outcome"])
+        writer.writerow(["run", *[setting_column(k) for k in settings], "status", "cpu_time_s",
+                         "wall_time_s", "peak_memory_mb",
+                         *[output_column(*n.split(".", 1)) for n in names],
+                         *[f"{n}_rel_error" for n in names], "damage_class", "outcome"])
         for r in runs:
             writer.writerow([r.index, *[r.settings[k] for k in settings], r.status,
                              f"{r.cpu_time:.3f}", f"{r.wall_time:.3f}", f"{r.peak_memory_mb:.1f}",

@@ -169,3 +169,15 @@ def test_more_load_steps_is_finer_and_a_non_numerical_key_gets_no_richardson():
             for i, (d, a) in enumerate([(4.0, 30.0), (2.0, 33.0), (1.0, 34.0)])]
     e = study.estimate_errors(runs)["slope.triggered_area"]
     assert e["method"] == "first run" and e["reference"] == 30.0
+
+
+def test_study_csv_columns_name_their_units():
+    """Issue 22: the study table's columns say their units, as the stages' CSV files do."""
+    from orchestrator.outputs import column_name
+    from orchestrator.studies import setting_column
+    assert setting_column("slope.mesh_size") == "slope.mesh_size_m"
+    assert setting_column("structure.materials[0].yield_stress") == "structure.materials[0].yield_stress_Pa"
+    assert setting_column("structure.load_steps") == "structure.load_steps"
+    assert column_name("structure", "capacity_per_width") == "structure.capacity_per_width_N_per_m"
+    assert column_name("slope", "factor_of_safety") == "slope.factor_of_safety"
+    assert column_name("propagation", "equivalent_viscosity") == "propagation.equivalent_viscosity_Pa_s"
