@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .case import STAGES, CaseError, Problem, load_case
+from .case import STAGES, CaseError, Problem, load_case, override_texts
 from .freefem import FreeFemError, FreeFemNotFound
 from . import plausibility, presets
 from .pipeline import RunFolderError, StageFailed, run_case
@@ -233,6 +233,48 @@ def _cmd_study(args) -> int:
     return 0 if all(r.status == "done" for r in runs) else EXIT_STAGE_FAILED
 
 
+def _cmd_fragility(args) -> int:
+    from . import fragility
+    from .studies import SchedulerError
+
+    fixed = list(args.set or [])
+    case_path = resolve_case_path(args.case)
+    case = load_case(case_path, fixed, args.allow_scripts)
+    if not args.uncertain:
+        raise CaseError([Problem("slidepm fragility", "--uncertain", None, "is missing",
+                                 "give at least one uncertain input, e.g. --uncertain "
+                                 "structure.materials[0].yield_stress=lognormal(3.5e6,0.15)")])
+    uncertain = [fragility.parse_uncertain(text) for text in args.uncertain]
+    if args.samples < 2:
+        raise CaseError([Problem("slidepm fragility", "--samples", args.samples, "must be >= 2",
+                                 "give e.g. --samples 32")])
+    values = fragility.sample(uncertain, args.samples, args.sampling, args.seed)
+    # every sample must be a valid case before anything runs
+    for row in values:
+        load_case(case.path, [*fixed, *override_texts({u.key: float(v) for u, v in zip(uncertain, row)})],
+                  args.allow_scripts)
+    intensity = list(args.intensity or []) or (
+        ["propagation.peak_impact_force_windowed"] if "propagation" in case.data["case"]["stages"]
+        else ["structure.peak_force_per_width"])
+    out = Path(args.out) / f"{case.name}-fragility"
+    try:
+        records = fragility.run_ensemble(case.path, uncertain, values, out, intensity,
+                                         workers=args.workers, scheduler=args.scheduler,
+                                         fixed=fixed, allow_scripts=args.allow_scripts,
+                                         echo=log.info)
+    except SchedulerError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_CASE_ERROR
+    analysis = fragility.analyse(uncertain, values, records, intensity)
+    settings = {"case": str(case.path), "set": fixed, "samples": args.samples,
+                "sampling": args.sampling, "seed": args.seed, "intensity": intensity}
+    csv_path, json_path = fragility.write_results(out, uncertain, records, analysis, intensity,
+                                                  settings)
+    print(fragility.format_summary(analysis))
+    print(f"results: {csv_path}, {json_path}")
+    return 0 if all(r["status"] == "done" for r in records) else EXIT_STAGE_FAILED
+
+
 def _cmd_report(args) -> int:
     from . import reporting as report
 
@@ -342,6 +384,39 @@ def build_parser() -> argparse.ArgumentParser:
                          "in the case's folder in every run (a script can run any command: "
                          "read them first)")
     p_study.set_defaults(func=_cmd_study)
+
+    p_frag = sub.add_parser("fragility", parents=[loudness],
+                            help="damage-class probabilities and fragility curves from an ensemble",
+                            description=(
+        "Run CASE once per sample of the --uncertain inputs (Latin hypercube or Sobol points "
+        "through each distribution), then print the probability of each damage class with its "
+        "Wilson interval, lognormal fragility curves P(class >= k | intensity) fitted by maximum "
+        "likelihood, and the rank correlation of the class with each input. Samples that differ "
+        "only in the building share one flow; rerunning the command resumes a killed ensemble. "
+        "Results in OUT/<case>-fragility/ (samples.csv, fragility.json)."))
+    p_frag.add_argument("case", help="a case file, folder or shipped case name")
+    p_frag.add_argument("--uncertain", action="append", metavar="KEY=DIST(...)",
+                        help="an uncertain case key and its distribution: lognormal(median,beta), "
+                        "normal(mean,sd), uniform(low,high), truncnorm(mean,sd,low,high), in the "
+                        "key's unit (repeatable)")
+    p_frag.add_argument("--samples", type=int, default=32, help="ensemble size (default 32)")
+    p_frag.add_argument("--sampling", choices=("lhs", "sobol"), default="lhs",
+                        help="Latin hypercube (default) or scrambled Sobol points")
+    p_frag.add_argument("--seed", type=int, default=0, help="sampling seed (default 0)")
+    p_frag.add_argument("--intensity", action="append", metavar="STAGE.KEY",
+                        help="an intensity measure for the fragility curves, a stage's result "
+                        "value (default: propagation.peak_impact_force_windowed, or "
+                        "structure.peak_force_per_width without a flow stage; repeatable)")
+    p_frag.add_argument("--set", action="append", metavar="SECTION.KEY=VALUE",
+                        help="a key fixed for every sample (repeatable)")
+    p_frag.add_argument("--workers", type=int, default=2, help="samples at once (default 2)")
+    p_frag.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                        help="as in slidepm study: 'local' or tcp://host:port (default: a local "
+                        "process pool)")
+    p_frag.add_argument("--out", default="runs", help="results under OUT/<case>-fragility/")
+    p_frag.add_argument("--allow-scripts", action="store_true",
+                        help="run the FreeFEM scripts in the case's folder in every sample")
+    p_frag.set_defaults(func=_cmd_fragility)
 
     p_report = sub.add_parser("report", help="write one HTML page for a run", description=(
         "Write RUN_DIR/report.html: the case, the verdict (damage class, capacity/demand, "

@@ -77,8 +77,9 @@ def parse_vary(items: Sequence[str], case_path: Path, fixed: Sequence[str] = (),
 
 
 def _run_one(case_path: str, overrides: list[str], out: str, index: int,
-             allow_scripts: bool = False) -> dict:
-    """One study run in a worker process (the pipeline with overrides); returns a plain dict."""
+             allow_scripts: bool = False, extra_keys: Sequence[str] = ()) -> dict:
+    """One study run in a worker process (the pipeline with overrides); returns a plain dict.
+    ``extra_keys`` (``stage.key``) are collected besides the values a study follows."""
     from .pipeline import StageFailed, run_case
 
     case = load_case(case_path, overrides, allow_scripts)
@@ -97,7 +98,9 @@ def _run_one(case_path: str, overrides: list[str], out: str, index: int,
     peak = max((float(u.get("freefem_peak_memory_mb", 0.0)) for u in usages), default=0.0)
     figures, damage_class = {}, None
     for stage, entry in summary.get("stages", {}).items():
-        for key in study_keys(stage):
+        wanted = study_keys(stage) + [k.split(".", 1)[1] for k in extra_keys
+                                      if k.split(".", 1)[0] == stage]
+        for key in wanted:
             value = entry.get("figures", {}).get(key)
             if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
                 figures[f"{stage}.{key}"] = float(value)

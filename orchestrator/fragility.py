@@ -1,0 +1,317 @@
+"""Damage-class probabilities and fragility curves from an ensemble of the whole chain.
+
+The uncertain inputs are case keys with a distribution (``KEY=lognormal(median,beta)``,
+``normal(mean,sd)``, ``uniform(low,high)``, ``truncnorm(mean,sd,low,high)``). They are sampled by
+Latin hypercube or scrambled Sobol points (``scipy.stats.qmc``) mapped through each
+distribution's inverse CDF, one run of the chain per sample. From the runs:
+
+* the probability of each damage class (0, 1, 2) with its Wilson score interval;
+* fragility curves P(class >= k | intensity) fitted as lognormal CDFs
+  Phi(ln(x / median) / beta) by maximum likelihood on the samples' (intensity, exceeded) pairs;
+* the rank correlation (Spearman) of the class with each uncertain input.
+
+Failed samples are counted and reported, never dropped silently: they take no part in the
+probabilities, and the count says how many did not.
+"""
+from __future__ import annotations
+
+import math
+import re
+import warnings
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+from scipy import optimize, stats
+from scipy.stats import qmc
+
+from .case import CaseError, Problem
+
+DISTRIBUTIONS = {"normal": 2, "lognormal": 2, "uniform": 2, "truncnorm": 4}
+_PATTERN = re.compile(r"^\s*([A-Za-z0-9_.\[\]]+)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
+CLASSES = (0, 1, 2)
+
+
+@dataclass(frozen=True)
+class Uncertain:
+    """One uncertain case key (``key``, as in --set) and its distribution: ``kind`` and its
+    parameters in the key's unit (lognormal: median and the standard deviation beta of ln X)."""
+
+    key: str
+    kind: str
+    params: tuple[float, ...]
+
+    def distribution(self):
+        """The frozen scipy.stats distribution."""
+        p = self.params
+        if self.kind == "normal":
+            return stats.norm(loc=p[0], scale=p[1])
+        if self.kind == "lognormal":
+            return stats.lognorm(s=p[1], scale=p[0])
+        if self.kind == "uniform":
+            return stats.uniform(loc=p[0], scale=p[1] - p[0])
+        mean, sd, low, high = p
+        return stats.truncnorm((low - mean) / sd, (high - mean) / sd, loc=mean, scale=sd)
+
+    def text(self) -> str:
+        return f"{self.key}={self.kind}({','.join(f'{v:g}' for v in self.params)})"
+
+
+def parse_uncertain(text: str, where: str = "--uncertain") -> Uncertain:
+    """``KEY=kind(p1,p2,...)`` into an :class:`Uncertain`; a clear CaseError otherwise."""
+    found = _PATTERN.match(text)
+    fix = ("write e.g. structure.materials[0].yield_stress=lognormal(3.5e6,0.15), or "
+           "normal(mean,sd), uniform(low,high), truncnorm(mean,sd,low,high)")
+    if not found:
+        raise CaseError([Problem(where, text, None, "is not KEY=DISTRIBUTION(parameters)", fix)])
+    key, kind, raw = found.group(1), found.group(2), found.group(3)
+    if kind not in DISTRIBUTIONS:
+        raise CaseError([Problem(where, key, kind, f"names no distribution (known: "
+                                 f"{', '.join(DISTRIBUTIONS)})", fix)])
+    try:
+        params = tuple(float(v) for v in raw.split(","))
+    except ValueError:
+        raise CaseError([Problem(where, key, raw, "has a parameter that is not a number", fix)]) from None
+    if len(params) != DISTRIBUTIONS[kind] or not all(math.isfinite(v) for v in params):
+        raise CaseError([Problem(where, key, raw, f"{kind} takes {DISTRIBUTIONS[kind]} finite "
+                                 "parameters", fix)])
+    bad = {"normal": params[1] <= 0 if kind == "normal" else False,
+           "lognormal": (params[0] <= 0 or params[1] <= 0) if kind == "lognormal" else False,
+           "uniform": params[1] <= params[0] if kind == "uniform" else False,
+           "truncnorm": (params[1] <= 0 or params[3] <= params[2]) if kind == "truncnorm" else False}
+    if bad[kind]:
+        raise CaseError([Problem(where, key, raw, {
+            "normal": "needs a standard deviation > 0",
+            "lognormal": "needs a median > 0 and a beta (standard deviation of ln X) > 0",
+            "uniform": "needs low < high",
+            "truncnorm": "needs sd > 0 and low < high"}[kind], fix)])
+    return Uncertain(key, kind, params)
+
+
+def sample(uncertain: Sequence[Uncertain], n: int, method: str = "lhs",
+           seed: int = 0) -> np.ndarray:
+    """``n`` samples (rows) of the uncertain inputs (columns), in their units: Latin hypercube
+    (``lhs``) or scrambled Sobol (``sobol``) points in the unit cube, mapped through each
+    distribution's inverse CDF. The same seed gives the same samples (a resumed ensemble)."""
+    d = len(uncertain)
+    if method == "lhs":
+        unit = qmc.LatinHypercube(d=d, seed=seed).random(n)
+    elif method == "sobol":
+        with warnings.catch_warnings():   # balance properties need n = 2^m; any n is allowed
+            warnings.simplefilter("ignore", UserWarning)
+            unit = qmc.Sobol(d=d, scramble=True, seed=seed).random(n)
+    else:
+        raise ValueError(f"unknown sampling method {method!r} (lhs or sobol)")
+    return np.column_stack([u.distribution().ppf(unit[:, j]) for j, u in enumerate(uncertain)])
+
+
+def wilson(successes: int, n: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Wilson score interval of a binomial proportion ``successes / n``."""
+    if n <= 0:
+        return (0.0, 1.0)
+    z = stats.norm.ppf(0.5 + confidence / 2.0)
+    p = successes / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
+    return (max(0.0, centre - half), min(1.0, centre + half))
+
+
+def class_probabilities(classes: Sequence[int | None], confidence: float = 0.95) -> dict:
+    """Probability of each damage class among the samples that gave one (``None``: a failed
+    sample), each with its Wilson interval, and the failed count."""
+    valid = [c for c in classes if c is not None]
+    out = {"samples": len(classes), "failed": len(classes) - len(valid), "confidence": confidence,
+           "classes": {}}
+    for k in CLASSES:
+        hits = sum(1 for c in valid if c == k)
+        low, high = wilson(hits, len(valid), confidence)
+        out["classes"][str(k)] = {"count": hits,
+                                  "probability": hits / len(valid) if valid else None,
+                                  "interval": [low, high]}
+    return out
+
+
+def fit_lognormal_fragility(intensity: Sequence[float], exceeded: Sequence[bool]) -> dict | None:
+    """Maximum-likelihood lognormal fragility P(exceeded | x) = Phi(ln(x / median) / beta) from
+    samples (x > 0). None when the data cannot fix both parameters: no sample or every sample on
+    one side (all exceeded or none), or fewer than 2 distinct intensities. Samples that separate
+    completely (every exceeded one above every other) have no maximum: then ``separated`` is
+    true, ``between`` gives the step and ``beta`` is None."""
+    x = np.asarray(intensity, float)
+    y = np.asarray(exceeded, bool)
+    keep = np.isfinite(x) & (x > 0)
+    x, y = x[keep], y[keep]
+    if len(x) < 2 or y.all() or not y.any() or len(np.unique(x)) < 2:
+        return None
+    if x[~y].max() < x[y].min():
+        # completely separated: the likelihood grows without bound as beta -> 0, so there is no
+        # maximum; say where the step lies instead of a meaningless beta
+        low, high = float(x[~y].max()), float(x[y].min())
+        return {"separated": True, "between": [low, high], "median": math.sqrt(low * high),
+                "beta": None, "samples": int(len(x)), "exceeded": int(y.sum()),
+                "converged": False}
+    lx = np.log(x)
+
+    def nll(theta):
+        mu, log_beta = theta
+        z = (lx - mu) / math.exp(log_beta)
+        return -(np.sum(stats.norm.logcdf(z[y])) + np.sum(stats.norm.logsf(z[~y])))
+
+    start = np.array([np.median(lx), math.log(max(np.std(lx), 1e-3))])
+    best = optimize.minimize(nll, start, method="Nelder-Mead",
+                             options={"xatol": 1e-8, "fatol": 1e-10, "maxiter": 4000})
+    mu, log_beta = best.x
+    return {"separated": False, "median": float(math.exp(mu)), "beta": float(math.exp(log_beta)),
+            "log_likelihood": float(-best.fun), "samples": int(len(x)),
+            "exceeded": int(y.sum()), "converged": bool(best.success)}
+
+
+def rank_sensitivity(samples: np.ndarray, classes: Sequence[int | None],
+                     keys: Sequence[str]) -> dict[str, float | None]:
+    """Spearman rank correlation of the damage class with each uncertain input, over the samples
+    that gave a class (None where it is undefined: a constant class or input)."""
+    valid = [i for i, c in enumerate(classes) if c is not None]
+    out: dict[str, float | None] = {}
+    cls = np.array([classes[i] for i in valid], float)
+    for j, key in enumerate(keys):
+        col = samples[valid, j]
+        if len(valid) < 3 or np.ptp(cls) == 0 or np.ptp(col) == 0:
+            out[key] = None
+            continue
+        rho = stats.spearmanr(col, cls).statistic
+        out[key] = float(rho) if np.isfinite(rho) else None
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# the ensemble: one run of the chain per sample
+# ---------------------------------------------------------------------------------------------
+def upstream_uncertain(uncertain: Sequence[Uncertain]) -> bool:
+    """True when an uncertain key feeds a stage before the structure (then every sample has its
+    own flow); False when only the building is uncertain (one flow serves every sample)."""
+    return any(u.key.split(".", 1)[0] not in ("structure",) for u in uncertain)
+
+
+def run_ensemble(case_path, uncertain: Sequence[Uncertain], values: np.ndarray, out,
+                 intensity_keys: Sequence[str], workers: int = 2, scheduler: str | None = None,
+                 fixed: Sequence[str] = (), allow_scripts: bool = False, echo=print) -> list[dict]:
+    """Run the chain once per row of ``values`` in ``out/run-<k>/`` and return one record per
+    sample: its inputs, status, damage class, the followed values and ``intensity_keys``.
+
+    A sample's stages whose inputs another finished sample already computed are copied from it
+    (the pipeline's fingerprints), so when only the building is uncertain the flow runs once:
+    the first sample runs alone, then the rest share its flow. A killed ensemble resumes where
+    it stopped: rerun the same command (same samples by the seed), and the finished samples'
+    stages are reused from their folders. Results are gathered as samples finish."""
+    import time
+    from concurrent.futures import as_completed
+    from pathlib import Path
+
+    from .case import override_texts
+    from .studies import _executor, _run_one
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    overrides = [[*fixed, *override_texts({u.key: float(row[j]) for j, u in enumerate(uncertain)})]
+                 for row in values]
+    records: list[dict | None] = [None] * len(values)
+    t0 = time.monotonic()
+    order = list(range(len(values)))
+    first = [] if upstream_uncertain(uncertain) or not order else [order.pop(0)]
+
+    def record(k: int, result: dict) -> None:
+        records[k] = {"sample": k, "inputs": {u.key: float(values[k][j]) for j, u in enumerate(uncertain)},
+                      "status": result["status"], "error": result["error"],
+                      "damage_class": result["damage_class"], "values": result["figures"],
+                      "cpu_time": result.get("cpu_time", 0.0), "wall_time": result["wall_time"]}
+        done = sum(r is not None for r in records)
+        elapsed = time.monotonic() - t0
+        rest = elapsed / done * (len(values) - done)
+        echo(f"[{done}/{len(values)}] sample {k:03d}: {result['status']}, class "
+             f"{result['damage_class']} ({result['wall_time']:.1f} s; about {rest:.0f} s left)")
+
+    for k in first:
+        record(k, _run_one(str(case_path), overrides[k], str(out), k, allow_scripts, intensity_keys))
+    with _executor(workers, scheduler) as pool:
+        futures = {pool.submit(_run_one, str(case_path), overrides[k], str(out), k, allow_scripts,
+                               list(intensity_keys)): k for k in order}
+        for future in as_completed(futures):
+            record(futures[future], future.result())
+    return [r for r in records if r is not None]
+
+
+def analyse(uncertain: Sequence[Uncertain], values: np.ndarray, records: Sequence[dict],
+            intensity_keys: Sequence[str], confidence: float = 0.95) -> dict:
+    """The ensemble's results: class probabilities with their intervals, the lognormal
+    fragility curves P(class >= k | intensity) for each intensity and k = 1, 2, and the rank
+    sensitivity of the class to each input."""
+    classes = [r["damage_class"] if r["status"] == "done" else None for r in records]
+    curves = {}
+    for key in intensity_keys:
+        x = [r["values"].get(key, float("nan")) if c is not None else float("nan")
+             for r, c in zip(records, classes)]
+        curves[key] = {f"class>={k}": fit_lognormal_fragility(
+            [xi for xi, c in zip(x, classes) if c is not None],
+            [c >= k for c in classes if c is not None]) for k in (1, 2)}
+    return {"probabilities": class_probabilities(classes, confidence),
+            "fragility": curves,
+            "sensitivity": rank_sensitivity(np.asarray(values, float), classes,
+                                            [u.key for u in uncertain]),
+            "uncertain": [u.text() for u in uncertain]}
+
+
+def write_results(out, uncertain: Sequence[Uncertain], records: Sequence[dict], analysis: dict,
+                  intensity_keys: Sequence[str], settings: dict) -> tuple:
+    """``samples.csv`` (one row per sample: its inputs, status, class and the followed values,
+    each column with its unit) and ``fragility.json`` (the analysis and the settings)."""
+    import csv
+    import json
+    from pathlib import Path
+
+    from .outputs import column_name
+    from .studies import setting_column
+
+    out = Path(out)
+    value_keys = sorted({k for r in records for k in r["values"]} | set(intensity_keys))
+    csv_path = out / "samples.csv"
+    with open(csv_path, "w", newline="") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["sample", *[setting_column(u.key) for u in uncertain], "status",
+                         "damage_class", *[column_name(*k.split(".", 1)) for k in value_keys],
+                         "cpu_time_s", "error"])
+        for r in records:
+            writer.writerow([r["sample"], *[repr(r["inputs"][u.key]) for u in uncertain],
+                             r["status"], "" if r["damage_class"] is None else r["damage_class"],
+                             *[r["values"].get(k, "") for k in value_keys],
+                             f"{r['cpu_time']:.3f}", r["error"]])
+    json_path = out / "fragility.json"
+    json_path.write_text(json.dumps({"settings": settings, **analysis,
+                                     "samples": list(records)}, indent=1))
+    return csv_path, json_path
+
+
+def format_summary(analysis: dict) -> str:
+    """The probabilities, the fitted curves and the sensitivities as text."""
+    p = analysis["probabilities"]
+    names = {0: "little or no damage", 1: "medium damage", 2: "considerable damage"}
+    lines = [f"{p['samples']} samples, {p['failed']} failed (not counted below)"]
+    for k in CLASSES:
+        c = p["classes"][str(k)]
+        prob = "n/a" if c["probability"] is None else f"{c['probability']:.3f}"
+        lines.append(f"  P(class {k}, {names[k]}) = {prob}  ({100 * p['confidence']:g} % "
+                     f"interval {c['interval'][0]:.3f} - {c['interval'][1]:.3f}; {c['count']} "
+                     f"samples)")
+    for key, curves in analysis["fragility"].items():
+        for which, fit in curves.items():
+            if fit is None:
+                text = "not identifiable (every sample on one side, or one intensity)"
+            elif fit["separated"]:
+                text = (f"a step between {fit['between'][0]:.4g} and {fit['between'][1]:.4g}: the "
+                        "samples separate completely, so no spread can be fitted; add samples")
+            else:
+                text = f"lognormal, median {fit['median']:.4g}, beta {fit['beta']:.3g}"
+            lines.append(f"  fragility P({which} | {key}): {text}")
+    for key, rho in analysis["sensitivity"].items():
+        lines.append(f"  rank correlation of the class with {key}: "
+                     + ("undefined (constant)" if rho is None else f"{rho:+.2f}"))
+    return "\n".join(lines)
