@@ -101,7 +101,7 @@ OUTPUTS: dict[str, list[Output]] = {
     "structure": [
         Output("damage_state", "damage state"),
         Output("damage_class", "damage class (0 little or none, 1 medium, 2 considerable)"),
-        _force_per_width("peak_force_per_width", "demand: peak impact force"),
+        _force_per_width("peak_force_per_width", "demand: impact force of the governing load"),
         _force_per_width("capacity_per_width", "capacity"),
         Output("capacity_demand_ratio", "capacity / demand", "-"),
         Output("capacity", "capacity (over the loaded width)", "N", "kN", 1e-3, study=True),

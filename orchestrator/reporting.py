@@ -273,7 +273,7 @@ def format_value(value: Any, scale: float = 1.0) -> str:
         scaled = value * scale if scale != 1.0 else value
         return format_number(scaled)
     if isinstance(value, str):
-        return esc(value) if value else '<span class="muted">(empty)</span>'
+        return esc(value) if value else '<span class="muted">none</span>'
     if isinstance(value, dict):
         if value and all(isinstance(v, bool) for v in value.values()):  # run checks
             failed = [k for k, v in value.items() if not v and k != "ok"]
@@ -360,6 +360,14 @@ def verdict_items(stages: dict[str, dict]) -> list[tuple[str, str, str]]:
         items.append(("peak impact force", force_text(st["peak_force_per_width"]),
                       "given in the case (structure.load)"))
     if st:
+        governing = st.get("peak_force_per_width")
+        if governing is not None and demand is not None and \
+                abs(governing - demand) > 1e-6 * max(abs(demand), 1.0):
+            # the structure carried another distribution of the impact (the window of the
+            # largest base moment) and its verdict governs: its force is the demand
+            items.append(("demand", force_text(governing),
+                          f"the governing load ({esc(str(st.get('governing_load') or 'given'))}): "
+                          "the capacity / demand and the class use it"))
         if st.get("capacity_per_width") is not None:
             items.append(("capacity", force_text(st["capacity_per_width"]),
                           "force on the plateau of the capacity curve"))

@@ -351,3 +351,23 @@ def test_numerical_settings_away_from_the_defaults_sit_beside_the_verdict(full_r
             "default)") in verdict
     assert "propagation.mesh_size" not in verdict      # at its default
     assert "density" not in verdict and "load_steps" not in verdict
+
+
+def test_the_governing_demand_is_in_the_verdict(full_run):
+    """When the window of the largest base moment governs, its force is the demand that the
+    capacity / demand uses: the verdict shows it beside the flow's windowed peak (on the demo
+    scene 102.3 / 85.4 kN/m read as 1.20 while the page said 1.29). Not shown when the two are
+    the same load."""
+    page, _ = report.render_report(full_run)
+    verdict = page[page.index('id="verdict"'):page.index('id="stage-')]
+    assert ">demand<" not in verdict
+    summary = json.loads((full_run / "summary.json").read_text())
+    st = summary["stages"]["structure"]["figures"]
+    st.update(peak_force_per_width=79262.8, governing_load="largest moment",
+              capacity_per_width=102300.0, capacity_demand_ratio=1.29)
+    (full_run / "summary.json").write_text(json.dumps(summary))
+    page, _ = report.render_report(full_run)
+    verdict = page[page.index('id="verdict"'):page.index('id="stage-')]
+    assert ">demand<" in verdict and "79.26 kN/m" in verdict
+    assert "the governing load (largest moment)" in verdict
+    assert "150 kN/m" in verdict   # the flow's windowed peak is still there
