@@ -78,7 +78,8 @@ def plot_seepage(case: Case, result: StageResult) -> Path:
     ax.set_ylabel("y [m]")
     q = max(fig_data.get("discharge_in") or 0.0, fig_data.get("discharge_out") or 0.0)
     ax.set_title(f"{case.name}: steady seepage, discharge {q:.3g} m$^2$/s per m")
-    ax.legend(loc="lower left", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="lower left", fontsize=8)
     return _save(fig, result.folder / "seepage.png")
 
 

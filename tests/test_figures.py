@@ -106,5 +106,6 @@ def test_seepage_figure_shows_the_water_outside(tmp_path, drawn):
     for level, expected in ((None, False), (5.0, True)):
         sets = [] if level is None else [f"seepage.external_level={level}"]
         figures.plot_seepage(load_case(path, sets), result)
-        labels = [t.get_text() for t in drawn[-1].axes[0].get_legend().get_texts()]
+        legend = drawn[-1].axes[0].get_legend()
+        labels = [t.get_text() for t in legend.get_texts()] if legend else []
         assert any("water outside at 5 m" in label for label in labels) == expected, labels
