@@ -234,7 +234,7 @@ def _cmd_study(args) -> int:
 
 
 def _cmd_fragility(args) -> int:
-    from . import fragility
+    from . import figures, fragility
     from .studies import SchedulerError
 
     fixed = list(args.set or [])
@@ -270,8 +270,9 @@ def _cmd_fragility(args) -> int:
                 "sampling": args.sampling, "seed": args.seed, "intensity": intensity}
     csv_path, json_path = fragility.write_results(out, uncertain, records, analysis, intensity,
                                                   settings)
+    picture = figures.plot_fragility(out, records, analysis)
     print(fragility.format_summary(analysis))
-    print(f"results: {csv_path}, {json_path}")
+    print(f"results: {csv_path}, {json_path}" + (f", {picture}" if picture else ""))
     return 0 if all(r["status"] == "done" for r in records) else EXIT_STAGE_FAILED
 
 

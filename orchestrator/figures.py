@@ -413,3 +413,54 @@ def plot_study(out: Path, runs, errors: dict, best=None) -> Path:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
     return _save(fig, Path(out) / "study.png")
+
+
+def plot_fragility(out: Path, records, analysis: dict) -> Path | None:
+    """Each intensity's fragility curves P(class >= 1) and P(class >= 2) with the samples
+    (class >= k as 0 or 1 at their intensity), and the class probabilities in the title:
+    ``fragility.png``. None when no intensity was recorded."""
+    from .outputs import OUTPUTS
+    curves = analysis.get("fragility") or {}
+    if not curves:
+        return None
+    fig, axes = plt.subplots(1, len(curves), figsize=(6.5 * len(curves), 4.2), squeeze=False)
+    colours = {1: "#e0a000", 2: "#c0392b"}
+    for ax, (key, fits) in zip(axes[0], curves.items()):
+        stage, name = key.split(".", 1)
+        declared = {o.key: o for o in OUTPUTS.get(stage, [])}.get(name)
+        scale, unit = (declared.scale, declared.shown_unit) if declared else (1.0, "SI")
+        done = [r for r in records if r.get("status") == "done" and r.get("damage_class") is not None
+                and key in r.get("values", {})]
+        x = np.array([r["values"][key] for r in done], float) * scale
+        cls = np.array([r["damage_class"] for r in done])
+        if len(x) == 0:
+            continue
+        grid = np.linspace(max(x.min() * 0.5, 1e-12), x.max() * 1.5, 300)
+        for k in (1, 2):
+            ax.plot(x, (cls >= k) + (0.02 if k == 1 else -0.02), "o", ms=4, alpha=0.6,
+                    color=colours[k])
+            fit = fits.get(f"class>={k}")
+            if fit is None:
+                continue
+            if fit.get("separated"):
+                low, high = (v * scale for v in fit["between"])
+                ax.axvspan(low, high, color=colours[k], alpha=0.2,
+                           label=f"P(class >= {k}): a step between {low:.3g} and {high:.3g}")
+            else:
+                p = 0.5 * (1 + np.vectorize(math.erf)(np.log(grid / (fit["median"] * scale))
+                                                      / (fit["beta"] * math.sqrt(2))))
+                ax.plot(grid, p, color=colours[k], lw=2,
+                        label=f"P(class >= {k}): median {fit['median'] * scale:.3g} {unit}, "
+                              f"beta {fit['beta']:.2f}")
+        ax.set_xlabel(f"{declared.meaning if declared else key} [{unit}]")
+        ax.set_ylabel("probability of exceeding the class [-]")
+        ax.set_ylim(-0.08, 1.08)
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="center right", fontsize=8)
+    probs = analysis["probabilities"]
+    parts = [f"P(class {k}) = {probs['classes'][str(k)]['probability']:.2f}"
+             for k in (0, 1, 2) if probs["classes"][str(k)]["probability"] is not None]
+    fig.suptitle(f"{probs['samples']} samples ({probs['failed']} failed): " + ", ".join(parts),
+                 fontsize=10)
+    return _save(fig, Path(out) / "fragility.png")

@@ -109,3 +109,23 @@ def test_seepage_figure_shows_the_water_outside(tmp_path, drawn):
         legend = drawn[-1].axes[0].get_legend()
         labels = [t.get_text() for t in legend.get_texts()] if legend else []
         assert any("water outside at 5 m" in label for label in labels) == expected, labels
+
+
+def test_fragility_figure_draws_each_curve_with_its_samples(tmp_path, drawn):
+    """slidepm fragility's figure: the fitted curve P(class >= 1) and the step of a completely
+    separated P(class >= 2), labelled with their parameters, the intensity in its shown unit."""
+    from orchestrator import fragility
+    key = "structure.peak_force_per_width"
+    xs = [100e3, 120e3, 140e3, 160e3, 180e3, 200e3]
+    classes = [0, 1, 0, 1, 1, 2]
+    records = [{"status": "done", "damage_class": c, "values": {key: x}} for x, c in zip(xs, classes)]
+    analysis = {"probabilities": fragility.class_probabilities(classes),
+                "fragility": {key: {f"class>={k}": fragility.fit_lognormal_fragility(
+                    xs, [c >= k for c in classes]) for k in (1, 2)}}}
+    assert analysis["fragility"][key]["class>=2"]["separated"]
+    assert figures.plot_fragility(tmp_path, records, analysis).is_file()
+    ax = drawn[0].axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert any(label.startswith("P(class >= 1): median") for label in labels), labels
+    assert any("P(class >= 2): a step between 180 and 200" in label for label in labels), labels
+    assert ax.get_xlabel().endswith("[kN/m]")
