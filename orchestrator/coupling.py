@@ -222,6 +222,21 @@ def _window_profile(data, window_end: float, window: float, n_heights: int
     return grid, total / weight
 
 
+def wall_load_measures(heights, pressures) -> tuple[float, float]:
+    """The flow height at the wall [m] (the highest loaded point of a pressure profile) and the
+    mean pressure over it [Pa] (the profile's force per metre of width divided by that height):
+    intensity measures of an impact, e.g. for fragility curves. (0, 0) for an unloaded wall."""
+    h = np.asarray(heights, float)
+    p = np.asarray(pressures, float)
+    loaded = np.nonzero(p > 0)[0]
+    if len(loaded) == 0:
+        return 0.0, 0.0
+    last = loaded[-1]   # the profile falls to 0 at the next point: the flow's surface
+    height = float(h[last + 1] if last + 1 < len(h) else h[last])
+    force = float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(h)))
+    return height, (force / height if height > 0 else 0.0)
+
+
 def windowed_wall_pressure(wall_pressure_csv, window_end: float, window: float,
                            n_heights: int = 41) -> tuple[np.ndarray, np.ndarray]:
     """The wall pressure averaged over the force window that gives the windowed peak.

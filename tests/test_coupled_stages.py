@@ -23,6 +23,10 @@ def test_propagation_pressure_loads_the_structure(tmp_path):
     # Force preserved: the window-averaged table integrates to the windowed peak force of
     # stage 2 (the same average of its own integral of the wall pressure) ...
     assert table_force == pytest.approx(prop["peak_impact_force_windowed"], rel=0.02)
+    # the intensity measures of the same profile: mean pressure x flow height is its force
+    assert 0 < prop["wall_flow_height_windowed"] <= heights[-1] + 1e-9
+    assert prop["wall_mean_pressure_windowed"] * prop["wall_flow_height_windowed"] == \
+        pytest.approx(table_force, rel=0.02)
     # ... the structure applies that table (its quadrature on 0.01 m edges of a table that ends
     # abruptly where the contact ends costs < 2 %) ...
     assert struct["impact_force_ref"] == pytest.approx(table_force, rel=0.02)

@@ -219,3 +219,16 @@ def test_the_structure_carries_the_worse_instant_of_an_impact(tmp_path):
     assert fig["capacity_demand_ratio"] == pytest.approx(cases["largest moment"]["capacity_demand_ratio"])
     assert fig["peak_force"] == pytest.approx(142.5e3)
     assert (tmp_path / "st" / "load-cases" / "1" / "result.json").is_file()
+
+
+def test_wall_load_measures_of_a_triangular_profile():
+    """A hydrostatic-like profile p0 (1 - z / H) over H = 1.2 m, sampled on a grid that goes on
+    above it with zeros: the flow height is H and the mean pressure p0 / 2 (the force p0 H / 2
+    over H). An unloaded wall gives zeros."""
+    from orchestrator.coupling import wall_load_measures
+    z = np.linspace(0.0, 2.0, 51)
+    p = np.clip(30e3 * (1.0 - z / 1.2), 0.0, None)
+    height, mean = wall_load_measures(z, p)
+    assert height == pytest.approx(1.2, abs=1e-9)
+    assert mean == pytest.approx(15e3, rel=1e-9)
+    assert wall_load_measures(z, np.zeros_like(z)) == (0.0, 0.0)

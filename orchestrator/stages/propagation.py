@@ -21,7 +21,7 @@ from shapely.geometry import Polygon
 
 from .. import calibration, freefem, rheology, tables
 from ..case import Case, CaseError, Problem
-from ..coupling import BoundaryLine, line_params, windowed_wall_pressure
+from ..coupling import BoundaryLine, line_params, wall_load_measures, windowed_wall_pressure
 from .base import StageResult, read_result_json
 
 NAME = "propagation"
@@ -238,6 +238,8 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
             out.write(tables.header("pressure_at_windowed_peak.csv") + "\n")
             out.writelines(f"{h:.10g},{p:.10g}\n" for h, p in zip(heights, pressures))
         files["pressure_at_windowed_peak"] = "pressure_at_windowed_peak.csv"
+        height, mean = wall_load_measures(heights, pressures)
+        figures.update(wall_flow_height_windowed=height, wall_mean_pressure_windowed=mean)
     checks = raw.get("checks", {})
     if checks and not checks.get("ok", False):
         failed = [k for k, v in checks.items() if k != "ok" and not v]
