@@ -15,17 +15,24 @@ probabilities, and the count says how many did not.
 """
 from __future__ import annotations
 
+import csv
+import json
 import math
 import re
+import time
 import warnings
+from concurrent.futures import as_completed
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Sequence
 
 import numpy as np
 from scipy import optimize, stats
 from scipy.stats import qmc
 
-from .case import CaseError, Problem
+from .case import CaseError, Problem, override_texts
+from .outputs import column_name
+from .studies import _executor, _run_one, setting_column
 
 DISTRIBUTIONS = {"normal": 2, "lognormal": 2, "uniform": 2, "truncnorm": 4}
 _PATTERN = re.compile(r"^\s*([A-Za-z0-9_.\[\]]+)\s*=\s*([a-z]+)\s*\(([^()]*)\)\s*$")
@@ -75,16 +82,15 @@ def parse_uncertain(text: str, where: str = "--uncertain") -> Uncertain:
     if len(params) != DISTRIBUTIONS[kind] or not all(math.isfinite(v) for v in params):
         raise CaseError([Problem(where, key, raw, f"{kind} takes {DISTRIBUTIONS[kind]} finite "
                                  "parameters", fix)])
-    bad = {"normal": params[1] <= 0 if kind == "normal" else False,
-           "lognormal": (params[0] <= 0 or params[1] <= 0) if kind == "lognormal" else False,
-           "uniform": params[1] <= params[0] if kind == "uniform" else False,
-           "truncnorm": (params[1] <= 0 or params[3] <= params[2]) if kind == "truncnorm" else False}
-    if bad[kind]:
-        raise CaseError([Problem(where, key, raw, {
-            "normal": "needs a standard deviation > 0",
-            "lognormal": "needs a median > 0 and a beta (standard deviation of ln X) > 0",
-            "uniform": "needs low < high",
-            "truncnorm": "needs sd > 0 and low < high"}[kind], fix)])
+    valid, need = {
+        "normal": (lambda p: p[1] > 0, "needs a standard deviation > 0"),
+        "lognormal": (lambda p: p[0] > 0 and p[1] > 0,
+                      "needs a median > 0 and a beta (standard deviation of ln X) > 0"),
+        "uniform": (lambda p: p[0] < p[1], "needs low < high"),
+        "truncnorm": (lambda p: p[1] > 0 and p[2] < p[3], "needs sd > 0 and low < high"),
+    }[kind]
+    if not valid(params):
+        raise CaseError([Problem(where, key, raw, need, fix)])
     return Uncertain(key, kind, params)
 
 
@@ -203,13 +209,6 @@ def run_ensemble(case_path, uncertain: Sequence[Uncertain], values: np.ndarray, 
     the first sample runs alone, then the rest share its flow. A killed ensemble resumes where
     it stopped: rerun the same command (same samples by the seed), and the finished samples'
     stages are reused from their folders. Results are gathered as samples finish."""
-    import time
-    from concurrent.futures import as_completed
-    from pathlib import Path
-
-    from .case import override_texts
-    from .studies import _executor, _run_one
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     overrides = [[*fixed, *override_texts({u.key: float(row[j]) for j, u in enumerate(uncertain)})]
@@ -264,13 +263,6 @@ def write_results(out, uncertain: Sequence[Uncertain], records: Sequence[dict], 
                   intensity_keys: Sequence[str], settings: dict) -> tuple:
     """``samples.csv`` (one row per sample: its inputs, status, class and the followed values,
     each column with its unit) and ``fragility.json`` (the analysis and the settings)."""
-    import csv
-    import json
-    from pathlib import Path
-
-    from .outputs import column_name
-    from .studies import setting_column
-
     out = Path(out)
     value_keys = sorted({k for r in records for k in r["values"]} | set(intensity_keys))
     csv_path = out / "samples.csv"
