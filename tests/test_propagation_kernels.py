@@ -108,7 +108,9 @@ def test_the_compiled_step_solves_the_scripts_weak_form(tmp_path, name):
                 "correction_work", "residual"):
         assert r1["energy"][key] == pytest.approx(r0["energy"][key], rel=1e-8,
                                                   abs=1e-10 * r0["energy"]["potential_released"])
-    assert r1["peak_impact_force"] == pytest.approx(r0["peak_impact_force"], rel=1e-8, abs=1e-9)
+    # the wall's loads: the pressure's and the viscous traction's integrals (slpmWallForces)
+    for key in ("peak_impact_force", "peak_viscous_force", "final_force", "final_contact_length"):
+        assert r1[key] == pytest.approx(r0[key], rel=1e-8, abs=1e-9), key
 
 
 @pytest.mark.parametrize("bed", ["frictional", "navier slip"])

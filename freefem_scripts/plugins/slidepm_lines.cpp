@@ -456,6 +456,42 @@ long alphaKeep(pmesh const &pTd, pmesh const &pTold, KN<double> *const &pL,
   return kept;
 }
 
+// propHash of lib/propagation_lines.idp: a pseudo-random number in [0, 1) from two coordinates.
+inline double hashOf(double a, double b) {
+  const double s = std::sin(a * 12.9898e3 + b * 78.233e3 + 0.5) * 43758.5453;
+  return s - std::floor(s);
+}
+
+// The jittered node positions of propRetriangulate (lib/propagation_remesh.idp): a node on a line
+// (within 10 tolOn of it, along the segment) moves by jit (1 + r1) along the line's normal into
+// the fluid (summed over the lines it is on), any other node by jit (r1 - 1/2, r2 - 1/2), with
+// r1, r2 = propHash of its coordinates. par = [tolOn, jit]. Output: XS, YS (m). Returns the
+// number of nodes on a line.
+long retriangulationJitter(KN<double> *const &pX, KN<double> *const &pY, KN<double> *const &pL,
+                           KN<double> *const &pPar, KN<double> *const &pXS, KN<double> *const &pYS) {
+  const KN<double> &X = *pX, &Y = *pY, &L = *pL, &par = *pPar;
+  checkSizes(X, Y, L, "slpmRetriangulationJitter");
+  const double tolOn = par[0], jit = par[1];
+  const long n = X.N(), nl = lineCount(L);
+  pXS->resize(n); pYS->resize(n);
+  long nOn = 0;
+  for (long i = 0; i < n; i++) {
+    const double x = X[i], y = Y[i];
+    double jx = 0, jy = 0, onAny = 0;
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double dd = distOf(l, x, y), ss = alongOf(l, x, y);
+      const double on = double(std::fabs(dd) < 10 * tolOn) * double(ss > -10 * tolOn) * double(ss < l.len + 10 * tolOn);
+      jx = jx + on * l.nx; jy = jy + on * l.ny; onAny = onAny + on;
+    }
+    const double r1 = hashOf(x, y), r2 = hashOf(y + 0.37, x), free = double(onAny < 0.5);
+    (*pXS)[i] = x + jit * (jx * (1 + r1) + free * (r1 - 0.5));
+    (*pYS)[i] = y + jit * (jy * (1 + r1) + free * (r2 - 0.5));
+    nOn += (onAny >= 0.5);
+  }
+  return nOn;
+}
+
 }  // namespace
 
 static void InitSlidepmLines() {
@@ -471,6 +507,7 @@ static void InitSlidepmLines() {
   Global.Add("slpmReleaseNodes", "(", new OneOperator5_<long, pA, pA, pA, pA, pA>(releaseNodes));
   Global.Add("slpmMergeShortEdges", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(mergeShortEdges));
   Global.Add("slpmAlphaKeep", "(", new OneOperator5_<long, pmesh, pmesh, pA, pA, pA>(alphaKeep));
+  Global.Add("slpmRetriangulationJitter", "(", new OneOperator6_<long, pA, pA, pA, pA, pA, pA>(retriangulationJitter));
   Global.Add("slpmProjectVelocity", "(", new OneOperator6_<long, pA, pA, pA, pA, pA, pA>(projectVelocity));
 }
 

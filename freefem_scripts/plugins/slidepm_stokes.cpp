@@ -241,12 +241,84 @@ void addSlip(const KN<double> &slip, std::vector<double> &diag2, KN<double> &B, 
   }
 }
 
-// Assemble the condensed system on the mesh Th. F the field pack; S the slip edges. Out: I, J,
-// V (the matrix as triplets, duplicates summed by FreeFEM) and B (right-hand side). Returns
-// 3 nv.
+// The sparse pattern of the condensed system: unknown (a, v), component a = 0, 1, 2 (u_x, u_y,
+// p) of vertex v, couples with (b, w) for every component b and every vertex w of the triangles
+// around v (v itself included). Rows are the unknowns in order a nv + v, and the columns of a
+// row are sorted (by component, then vertex), so the matrix goes to the solver in compressed
+// rows without a sort.
+struct Pattern {
+  std::vector<int> adjStart, adj;   // the vertices around each vertex, sorted
+  std::vector<int> rowStart;        // first slot of each row (3 nv + 1)
+  int deg(long v) const { return adjStart[v + 1] - adjStart[v]; }
+  int posOf(long v, long w) const {   // index of w among the vertices around v
+    for (int q = adjStart[v]; q < adjStart[v + 1]; q++) if (adj[q] == w) return q - adjStart[v];
+    ExecError("slidepm_stokes: a vertex pair outside the pattern");
+    return -1;
+  }
+  long slot(long nv, long a, long v, long b, long w) const {
+    return rowStart[a * nv + v] + b * deg(v) + posOf(v, w);
+  }
+};
+
+Pattern patternOf(const Mesh &Th) {
+  const long nv = Th.nv, nt = Th.nt;
+  Pattern P;
+  std::vector<int> count(nv + 1, 0);
+  for (long k = 0; k < nt; k++) for (int i = 0; i < 3; i++) count[Th(Th[k][i]) + 1] += 3;
+  for (long v = 0; v < nv; v++) count[v + 1] += count[v];
+  std::vector<int> all(count[nv]);
+  {
+    std::vector<int> fill(count.begin(), count.end() - 1);
+    for (long k = 0; k < nt; k++) for (int i = 0; i < 3; i++) for (int j = 0; j < 3; j++)
+      all[fill[Th(Th[k][i])]++] = Th(Th[k][j]);
+  }
+  P.adjStart.assign(nv + 1, 0);
+  P.adj.reserve(all.size());
+  for (long v = 0; v < nv; v++) {
+    auto first = all.begin() + count[v], last = all.begin() + count[v + 1];
+    std::sort(first, last);
+    last = std::unique(first, last);
+    P.adj.insert(P.adj.end(), first, last);
+    P.adjStart[v + 1] = int(P.adj.size());
+  }
+  P.rowStart.assign(3 * nv + 1, 0);
+  for (long a = 0; a < 3; a++) for (long v = 0; v < nv; v++)
+    P.rowStart[a * nv + v + 1] = P.rowStart[a * nv + v] + 3 * P.deg(v);
+  return P;
+}
+
+// The matrix of the values val on pattern P, keeping the slots used (a contribution was
+// added), as A (n x n). The kept entries and their sums are those of FreeFEM's [I, J, V] on the
+// same contributions (it stores what a non-zero was added to, summed in the order of addition).
+void setMatrix(Matrice_Creuse<double> *A, long nv, const Pattern &P, const std::vector<double> &val,
+               const std::vector<char> &used) {
+  const long n = 3 * nv;
+  std::vector<int> rowPtr(n + 1, 0), col;
+  std::vector<double> kept;
+  col.reserve(val.size()); kept.reserve(val.size());
+  for (long r = 0; r < n; r++) {
+    const long v = r % nv, d = P.deg(v);
+    for (long b = 0; b < 3; b++) for (long q = 0; q < d; q++) {
+      const long s = P.rowStart[r] + b * d + q;
+      if (used[s]) { col.push_back(int(b * nv + P.adj[P.adjStart[v] + q])); kept.push_back(val[s]); }
+    }
+    rowPtr[r + 1] = int(col.size());
+  }
+  typedef HashMatrix<int, double> HMat;
+  HMat *H = new HMat(int(n), int(n), 0, 0);
+  H->set(int(n), int(n), 0, col.size(), rowPtr.data(), col.data(), kept.data(), 0, 1);
+  H->state = HMat::sorted_ij;   // rows in order, columns sorted: CSR() needs no sort
+  A->typemat = 0;
+  A->Uh = UniqueffId();
+  A->Vh = UniqueffId();
+  A->A.master(H);
+}
+
+// Assemble the condensed system on the mesh Th. F the field pack; S the slip edges. Out: A (the
+// matrix, 3 nv x 3 nv, compressed rows; any solver set on it before is dropped) and B (the
+// right-hand side). Returns 3 nv.
 long stokesAssemble(pmesh const &pTh, KN<double> *const &pF, KN<double> *const &pS,
-                    KN<long> *const &pI, KN<long> *const &pJ, KN<double> *const &pV,
-                    KN<double> *const &pB) {
+                    Matrice_Creuse<double> *const &pA, KN<double> *const &pB) {
   const Mesh &Th = *pTh;
   const long nv = Th.nv, nt = Th.nt;
   Packed pk;
@@ -254,22 +326,27 @@ long stokesAssemble(pmesh const &pTh, KN<double> *const &pF, KN<double> *const &
   const Fields f = fieldsOf(pk.ptr);
   const Params par = paramsOf(*pF);
   const long n = 3 * nv;
-  std::vector<long> I, J;
-  std::vector<double> V;
-  I.reserve(81 * nt); J.reserve(81 * nt); V.reserve(81 * nt);
+  const Pattern P = patternOf(Th);
+  std::vector<double> val(P.rowStart[n], 0.0);
+  std::vector<char> used(P.rowStart[n], 0);
   KN<double> &B = *pB;
   B.resize(n);
   B = 0.0;
-  auto put = [&](long r, long c, double v) { I.push_back(r); J.push_back(c); V.push_back(v); };
   for (long k = 0; k < nt; k++) {
     const Tri t = triangleAt(Th, k);
     Element e;
     elementOf(t, k, par, f, e);
     double ib[2][2];
     invert2(e.kbb, ib);
-    // rows/columns of the 9 local unknowns: 6 velocities, 3 pressures
-    long glob[9];
-    for (int i = 0; i < 3; i++) { glob[2 * i] = t.v[i]; glob[2 * i + 1] = nv + t.v[i]; glob[6 + i] = 2 * nv + t.v[i]; }
+    // rows/columns of the 9 local unknowns: 6 velocities, 3 pressures; their component and vertex
+    long glob[9], comp[9], vert[9];
+    for (int i = 0; i < 3; i++) {
+      glob[2 * i] = t.v[i]; glob[2 * i + 1] = nv + t.v[i]; glob[6 + i] = 2 * nv + t.v[i];
+      comp[2 * i] = 0; comp[2 * i + 1] = 1; comp[6 + i] = 2;
+      vert[2 * i] = vert[2 * i + 1] = vert[6 + i] = i;
+    }
+    int pos[3][3];   // where vertex j sits among the vertices around vertex i
+    for (int i = 0; i < 3; i++) for (int j = 0; j < 3; j++) pos[i][j] = P.posOf(t.v[i], t.v[j]);
     // coupling of each local unknown to the bubbles: C[r][a] (velocity rows: kvb; pressure: kbp^T)
     double C[9][2];
     for (int r = 0; r < 6; r++) for (int a = 0; a < 2; a++) C[r][a] = e.kvb[r][a];
@@ -290,19 +367,25 @@ long stokesAssemble(pmesh const &pTh, KN<double> *const &pF, KN<double> *const &
     for (int r = 0; r < 9; r++) fl[r] -= CI[r][0] * e.fb[0] + CI[r][1] * e.fb[1];
     for (int r = 0; r < 9; r++) {
       B[glob[r]] += fl[r];
-      for (int c = 0; c < 9; c++) if (K[r][c] != 0.0) put(glob[r], glob[c], K[r][c]);
+      const long vr = t.v[vert[r]], d = P.deg(vr), row = P.rowStart[comp[r] * nv + vr];
+      for (int c = 0; c < 9; c++) if (K[r][c] != 0.0) {
+        const long sl = row + comp[c] * d + pos[vert[r]][vert[c]];
+        val[sl] += K[r][c];
+        used[sl] = 1;
+      }
     }
   }
   std::vector<double> slip2(4 * nv, 0.0);
   addSlip(*pS, slip2, B, nv);
   for (long v = 0; v < nv; v++) for (int a = 0; a < 2; a++) for (int c = 0; c < 2; c++) {
     const double s = slip2[4 * v + 2 * a + c];
-    if (s != 0.0) put(a * nv + v, c * nv + v, s);
+    if (s != 0.0) {
+      const long sl = P.slot(nv, a, v, c, v);
+      val[sl] += s;
+      used[sl] = 1;
+    }
   }
-  put(n - 1, n - 1, 0.0);   // the matrix is n x n even if its last entries vanish
-  const long nnz = long(I.size());
-  pI->resize(nnz); pJ->resize(nnz); pV->resize(nnz);
-  for (long m = 0; m < nnz; m++) { (*pI)[m] = I[m]; (*pJ)[m] = J[m]; (*pV)[m] = V[m]; }
+  setMatrix(pA, nv, P, val, used);
   return n;
 }
 
@@ -485,12 +568,72 @@ long strainRateOf(pmesh const &pTh, KN<double> *const &pVX, KN<double> *const &p
   return Th.nt;
 }
 
+// The wall's loads from a solution: Out = [int p, int of the viscous normal traction
+// -2 mu_K (eps(u) n).n, length of the edges] over the boundary edges labelled `label` (N/m, N/m,
+// m; n the outward normal). U: the solution (3 nv); Bub: the bubble excess (x then y, per
+// triangle). Exact for the P1 pressure and the P1b velocity: on an edge opposite vertex k of its
+// triangle the bubble's gradient is 27 l_i l_j grad l_k, whose integral is 27 L / 6 grad l_k.
+// (The twin of the script's int1d(Th, wall)(p) and int1d(Th, wall)(-2 mu ...).) Returns the
+// number of edges.
+long wallForces(pmesh const &pTh, KN<double> *const &pF, KN<double> *const &pU,
+                KN<double> *const &pBub, long const &label, KN<double> *const &pOut) {
+  const Mesh &Th = *pTh;
+  const KN<double> &U = *pU, &Bub = *pBub;
+  const long nv = Th.nv, nt = Th.nt;
+  if (U.N() != 3 * nv || Bub.N() != 2 * nt) ExecError("slpmWallForces: the solution does not match the mesh");
+  Packed pk;
+  unpack(*pF, nv, nt, pk);
+  const Fields f = fieldsOf(pk.ptr);
+  double force = 0, viscous = 0, length = 0;
+  long edges = 0;
+  for (long e = 0; e < Th.neb; e++) {
+    const BoundaryEdge &be = Th.be(e);
+    if (be.lab != label) continue;
+    int ie;
+    const long k = Th.BoundaryElement(e, ie);   // edge ie of triangle k is opposite its vertex ie
+    const Tri t = triangleAt(Th, k);
+    const long i0 = Th(be[0]), i1 = Th(be[1]);
+    const double dx = Th(i1).x - Th(i0).x, dy = Th(i1).y - Th(i0).y, L = std::sqrt(dx * dx + dy * dy);
+    double nx = dy / L, ny = -dx / L;
+    const long opp = t.v[ie];
+    if (nx * (Th(opp).x - Th(i0).x) + ny * (Th(opp).y - Th(i0).y) > 0) { nx = -nx; ny = -ny; }
+    double grad[2][2];   // int over the edge of d_c u_a
+    for (int a = 0; a < 2; a++) {
+      double gx = 0, gy = 0;
+      for (int i = 0; i < 3; i++) { gx += U[a * nv + t.v[i]] * t.gx[i]; gy += U[a * nv + t.v[i]] * t.gy[i]; }
+      const double b = Bub[a * nt + k] * 27.0 / 6.0;
+      grad[a][0] = L * (gx + b * t.gx[ie]);
+      grad[a][1] = L * (gy + b * t.gy[ie]);
+    }
+    force += 0.5 * L * (U[2 * nv + i0] + U[2 * nv + i1]);
+    viscous += -2.0 * (*f.mu)[k] * (grad[0][0] * nx * nx + (grad[0][1] + grad[1][0]) * nx * ny + grad[1][1] * ny * ny);
+    length += L;
+    edges++;
+  }
+  KN<double> &out = *pOut;
+  out.resize(3);
+  out[0] = force; out[1] = viscous; out[2] = length;
+  return edges;
+}
+
+// The vertices of each triangle (3 per triangle, in the mesh's order) into T: what the carried
+// bubbles were computed on, compared after each step to tell whether they still belong to Th.
+long triangleVertices(pmesh const &pTh, KN<long> *const &pT) {
+  const Mesh &Th = *pTh;
+  KN<long> &T = *pT;
+  T.resize(3 * Th.nt);
+  for (long k = 0; k < Th.nt; k++) for (int j = 0; j < 3; j++) T[3 * k + j] = Th(Th[k][j]);
+  return Th.nt;
+}
+
 }  // namespace
 
 static void InitSlidepmStokes() {
   typedef KN<double> *pA;
-  typedef KN<long> *pL;
-  Global.Add("slpmStokesAssemble", "(", new OneOperator7_<long, pmesh, pA, pA, pL, pL, pA, pA>(stokesAssemble));
+  typedef Matrice_Creuse<double> *pM;
+  Global.Add("slpmStokesAssemble", "(", new OneOperator5_<long, pmesh, pA, pA, pM, pA>(stokesAssemble));
+  Global.Add("slpmWallForces", "(", new OneOperator6_<long, pmesh, pA, pA, pA, long, pA>(wallForces));
+  Global.Add("slpmTriangleVertices", "(", new OneOperator2_<long, pmesh, KN<long> *>(triangleVertices));
   Global.Add("slpmStokesRecover", "(", new OneOperator6_<long, pmesh, pA, pA, pA, pA, pA>(stokesRecover));
   Global.Add("slpmStrainRate", "(", new OneOperator6_<long, pmesh, pA, pA, pA, pA, pA>(strainRateOf));
   Global.Add("slpmVertexXY", "(", new OneOperator3_<long, pmesh, pA, pA>(vertexXY));
