@@ -10,8 +10,12 @@ on the same flow:
   carried      the carried bubble, FreeFEM's `solve` with UMFPACK (the new scheme, old solve)
   refactorise  the carried bubble, the compiled condensed step (plugins/slidepm_stokes.cpp) with
                MUMPS, factorised again for each re-solve after releases
-  new          the same, with a re-solve after releases done by correcting the last
-               factorisation (advanced.release_update): the shipped default
+  corrected    the same, with a re-solve after releases done by correcting the last
+               factorisation (advanced.release_update), FreeFEM's MUMPS solver (analysed and
+               factorised in LU every step)
+  new          the same, factorised with MUMPS's analysis kept while the mesh is unchanged, in
+               LDL^T when symmetric (advanced.kept_analysis, plugins/slidepm_mumps.cpp): the
+               shipped default (the same as corrected on a machine without libmumps-seq-dev)
 Prints per flow and path: steps, linear solves and factorisations per step, CPU time per solve,
 the time split of result.json (s CPU), the total, and the answers (windowed peak force,
 arrival) so that a faster path is seen to give the same flow. One FreeFEM run at a time; times are CPU seconds of FreeFEM.
@@ -36,7 +40,10 @@ PATHS = {
     "old": {"propCarryBubble": False, "propStokesKernel": 0},
     "carried": {"propCarryBubble": True, "propStokesKernel": 0},
     "refactorise": {"propCarryBubble": True, "propStokesKernel": 1, "propReleaseUpdate": 0},
-    "new": {"propCarryBubble": True, "propStokesKernel": 1, "propReleaseUpdate": 1},
+    "corrected": {"propCarryBubble": True, "propStokesKernel": 1, "propReleaseUpdate": 1,
+                  "propKeptAnalysis": 0},
+    "new": {"propCarryBubble": True, "propStokesKernel": 1, "propReleaseUpdate": 1,
+            "propKeptAnalysis": 1},
 }
 PARTS = ("setup", "solve", "state", "move", "boundary_corrections", "remeshing",
          "record_and_volume_correction", "history_and_output")
@@ -77,22 +84,23 @@ def main() -> int:
             total = sum(split[p] for p in PARTS)
             solves = res.get("n_solves") or res["steps"]
             factorised = res.get("n_factorisations") or solves
+            analysed = res.get("n_analyses") or factorised
             rows.append((flow, path, res["steps"], solves / res["steps"],
-                         factorised / res["steps"], split["solve"] / solves,
+                         factorised / res["steps"], analysed, split["solve"] / solves,
                          split, total, res["peak_impact_force_windowed"], res["arrival_time"],
                          res["checks"]["ok"]))
             print(f"{flow:9s} {path:11s} steps {res['steps']:5d}  solves/step {solves / res['steps']:.2f}  "
-                  f"factorisations/step {factorised / res['steps']:.2f}  "
+                  f"factorisations/step {factorised / res['steps']:.2f}  analyses {analysed:4d}  "
                   f"per solve {1e3 * split['solve'] / solves:6.1f} ms  total {total:7.1f} s  "
                   f"windowed peak {res['peak_impact_force_windowed']:.5g} N/m  arrival "
                   f"{res['arrival_time']:.4g} s  checks {'ok' if res['checks']['ok'] else 'FAILED'}",
                   flush=True)
-    print("\n| flow | path | steps | solves/step | factorisations/step | ms/solve | " +
+    print("\n| flow | path | steps | solves/step | factorisations/step | analyses | ms/solve | " +
           " | ".join(PARTS) +
           " | total s | windowed peak N/m | arrival s |")
-    print("|" + "---|" * (7 + len(PARTS) + 2))
-    for flow, path, steps, sps, fps, per, split, total, peak, arrival, _ in rows:
-        print(f"| {flow} | {path} | {steps} | {sps:.2f} | {fps:.2f} | {1e3 * per:.1f} | " +
+    print("|" + "---|" * (8 + len(PARTS) + 2))
+    for flow, path, steps, sps, fps, ana, per, split, total, peak, arrival, _ in rows:
+        print(f"| {flow} | {path} | {steps} | {sps:.2f} | {fps:.2f} | {ana} | {1e3 * per:.1f} | " +
               " | ".join(f"{split[p]:.1f}" for p in PARTS) +
               f" | {total:.1f} | {peak:.4g} | {arrival:.3g} |")
     return 0 if all(r[-1] for r in rows) else 1

@@ -240,6 +240,10 @@ PROP_ADVANCED = Section(
                               "last factorisation by the released penalties (Woodbury; exact to "
                               "rounding) instead of factorising again (false: factorise again).",
                               default=True),
+        "kept_analysis": Key("bool", "A one-phase step factorises with MUMPS's analysis kept "
+                             "while the mesh is unchanged, in symmetric LDL^T when the system "
+                             "is symmetric (false, or without MUMPS's headers: FreeFEM's MUMPS "
+                             "solver, analysed and factorised in LU every time).", default=True),
     },
 )
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import glob
 import hashlib
 import logging
 import math
@@ -357,11 +358,32 @@ class PluginBuildError(FreeFemNotFound):
             f"libfreefem++-dev), see {self.log_path}")
 
 
+#: ff-c++ arguments of a plugin that can use a library beyond FreeFEM's: (files that must all
+#: exist, as glob patterns; arguments). Without those files the plugin builds as its fallback (slidepm_mumps.cpp:
+#: the script then uses FreeFEM's own solver). The MUMPS libraries are the ones FreeFEM loads;
+#: their header and link names come with Debian's libmumps-seq-dev (tools/install-freefem.sh).
+PLUGIN_OPTIONAL_LIBRARIES = {
+    "slidepm_mumps": (("/usr/include/dmumps_c.h", "/usr/include/mumps_seq/mpi.h",
+                       "/usr/lib/*/libdmumps_seq.so"),
+                      ["-DSLPM_WITH_MUMPS", "-I/usr/include/mumps_seq", "-ldmumps_seq",
+                       "-lmumps_common_seq", "-lpord_seq", "-lmpiseq_seq"]),
+}
+
+
+def plugin_build_arguments(name: str) -> list[str]:
+    """The extra ff-c++ arguments of plugin ``name`` on this machine (PLUGIN_OPTIONAL_LIBRARIES):
+    none when one of the files they need is missing."""
+    needed, arguments = PLUGIN_OPTIONAL_LIBRARIES.get(name, ((), []))
+    return list(arguments) if needed and all(glob.glob(pattern) for pattern in needed) else []
+
+
 def build_plugin(name: str) -> Path:
     """The compiled ``name.so`` of ``plugins/name.cpp``, built with ff-c++ when it is missing or
-    older than its source (a stamp holds the source's hash). Safe when runs start in parallel:
-    the build is locked and the library replaced atomically."""
-    return _build_library(name, PLUGIN_DIR / f"{name}.cpp", "ff-c++", lambda c, src: [c, src])
+    older than its source or its build arguments (a stamp holds their hash). Safe when runs
+    start in parallel: the build is locked and the library replaced atomically."""
+    extra = plugin_build_arguments(name)
+    return _build_library(name, PLUGIN_DIR / f"{name}.cpp", "ff-c++",
+                          lambda c, src: [c, src, *extra], salt=" ".join(extra))
 
 
 #: The library preloaded into FreeFem++ (plugins/slidepm_preload.c: a coarser clock() and a
@@ -400,8 +422,8 @@ def runtime_tuning() -> dict[str, str]:
 
 
 def _build_library(name: str, source: Path, compiler_name: str,
-                   command: Callable[[str, str], list[str]]) -> Path:
-    digest = hashlib.sha256(source.read_bytes()).hexdigest()
+                   command: Callable[[str, str], list[str]], salt: str = "") -> Path:
+    digest = hashlib.sha256(source.read_bytes() + salt.encode()).hexdigest()
     PLUGIN_BUILD_DIR.mkdir(parents=True, exist_ok=True)
     library = PLUGIN_BUILD_DIR / f"{name}.so"
     stamp = PLUGIN_BUILD_DIR / f"{name}.sha256"

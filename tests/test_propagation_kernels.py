@@ -146,6 +146,55 @@ def test_a_release_corrects_the_factorisation_instead_of_factorising_again(tmp_p
                                                      abs=1e-9 * r0["energy"]["potential_released"])
 
 
+def _flume_nodes(folder: Path, params: dict) -> tuple[dict, np.ndarray]:
+    res = run_propagation(folder, params)
+    nodes = read_csv(folder / "nodes_final.csv")
+    return res, np.array([nodes[k] for k in ("x_m", "y_m", "vx_m_per_s", "vy_m_per_s", "p_Pa")])
+
+
+@pytest.mark.skipif(not freefem.plugin_build_arguments("slidepm_mumps"),
+                    reason="MUMPS's header is not installed (libmumps-seq-dev): the fallback "
+                           "is tested below")
+def test_the_kept_analysis_solves_like_freefems_solver(tmp_path):
+    """propKeptAnalysis = 1 (plugins/slidepm_mumps.cpp): the step's system factorised with the
+    first step's MUMPS analysis kept, in symmetric LDL^T, gives the positions, velocities and
+    pressures of FreeFEM's solver (analysed again and factorised in LU every step) to 1e-8 over
+    0.5 s of a flume with releases and without remeshing: one analysis for the whole run."""
+    runs = {}
+    for kept in (0, 1):
+        params = flume(h=0.03, mu=100.0, t_end=0.5, propKeptAnalysis=kept,
+                       propRemeshMode=REMESH_CODES["none"])
+        runs[kept] = _flume_nodes(tmp_path / str(kept), params)
+    (r0, a0), (r1, a1) = runs[0], runs[1]
+    assert r0["steps"] == r1["steps"] and r0["n_release_solves"] == r1["n_release_solves"] > 0
+    assert r0["n_analyses"] == r0["n_factorisations"] and r0["n_symmetric_factorisations"] == 0
+    assert r1["n_analyses"] == 1
+    assert r1["n_symmetric_factorisations"] == r1["n_factorisations"] == r1["steps"]
+    scale = np.abs(a0).max(axis=1)
+    assert np.all(np.abs(a1 - a0) <= 1e-8 * scale[:, None])
+
+
+def test_without_mumps_headers_the_flow_uses_freefems_solver(tmp_path, monkeypatch):
+    """A machine without libmumps-seq-dev builds plugins/slidepm_mumps.cpp as its fallback: the
+    flow runs, analysing and factorising in LU every step as FreeFEM does."""
+    build = tmp_path / "build"
+    build.mkdir()
+    for path in freefem.PLUGIN_BUILD_DIR.glob("*"):
+        if path.suffix in (".so", ".sha256"):
+            (build / path.name).write_bytes(path.read_bytes())
+    monkeypatch.setattr(freefem, "PLUGIN_BUILD_DIR", build)
+    needed, arguments = freefem.PLUGIN_OPTIONAL_LIBRARIES["slidepm_mumps"]
+    monkeypatch.setitem(freefem.PLUGIN_OPTIONAL_LIBRARIES, "slidepm_mumps",
+                        ((str(tmp_path / "no" / "dmumps_c.h"),), arguments))
+    assert freefem.plugin_build_arguments("slidepm_mumps") == []
+    params = collapsing_column(h=0.1, propCarryBubble=True)
+    params.update(propTEnd=0.03, propDt=0.01)
+    res = run_propagation(tmp_path / "run", params)
+    assert res["steps"] == 3 and res["n_factorisations"] == 3
+    assert res["n_analyses"] == 3 and res["n_symmetric_factorisations"] == 0
+    assert "SLPM_WITH_MUMPS" not in (build / "slidepm_mumps.log").read_text()
+
+
 def test_a_run_folder_carries_the_plugin_and_reruns_by_hand(tmp_path):
     """run_script copies the built plugin into the folder's lib/ and rerun.sh loads it from there,
     so a run folder repeats its run without the checkout's build directory."""
@@ -161,7 +210,7 @@ def test_the_plugin_source_is_part_of_the_stages_fingerprints():
     """The C++ a stage loads is an input of its fingerprint: the propagation's two plugins, the
     slope's kernels; the seepage and the structure load none."""
     script = (freefem.SCRIPTS_DIR / "propagation.edp").read_text()
-    assert {"slidepm_lines", "slidepm_stokes"} <= set(freefem.loaded_plugins(script))
+    assert {"slidepm_lines", "slidepm_stokes", "slidepm_mumps"} <= set(freefem.loaded_plugins(script))
     slope_plugins = freefem.loaded_plugins((freefem.SCRIPTS_DIR / "slope.edp").read_text())
     assert set(slope_plugins) == {"slidepm_slope"}
     assert "slpmMohrCoulombReturn" in slope_plugins["slidepm_slope"]

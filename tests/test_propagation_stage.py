@@ -144,12 +144,13 @@ def test_a_node_sliding_into_a_held_corner_stops_there(tmp_path):
 
 @pytest.mark.parametrize("target, value, figure", [
     ("target_arrival", 1.75, "arrival_time"),
-    ("target_peak_force", 74.0, "peak_impact_force_windowed")])
+    ("target_peak_force", 77.0, "peak_impact_force_windowed")])
 def test_calibration_with_a_met_target_runs_once_and_keeps_its_files(target, value, figure,
                                                                      tmp_path):
     """[propagation.calibration]: a target the first trial already meets (the 0.05 m flume
-    arrives at 1.765 s with a windowed peak of 76.0 N/m) takes one run in calibration/trial-0/,
-    whose files become the stage's."""
+    arrives at 1.765 s with a windowed peak of 76.0-78.5 N/m: that measure moves by a few per
+    cent with the rounding of the solver, docs/decisions/0009) takes one run in
+    calibration/trial-0/, whose files become the stage's."""
     case = load_case(CASES / "flume-45" / "case.toml",
                      ["propagation.mesh_size=0.05", "propagation.snapshots=0",
                       f"propagation.calibration.{target}={value}",

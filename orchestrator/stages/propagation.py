@@ -110,6 +110,7 @@ def advanced_params(advanced: dict, corner_hold: bool = True) -> dict:
         "propCornerHoldAngle": float(advanced["corner_hold_angle"]) if corner_hold else 90.0,
         "propReleaseSolves": int(advanced["release_solves"]),
         "propReleaseUpdate": int(bool(advanced["release_update"])),
+        "propKeptAnalysis": int(bool(advanced["kept_analysis"])),
     }
 
 
