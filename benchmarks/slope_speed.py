@@ -1,13 +1,18 @@
-"""Speed of the slope stage's compiled kernels, old path against new, measured in one run.
+"""Speed of the slope stage's compiled kernels and solver, old paths against new, in one run.
 
-    python benchmarks/slope_speed.py [--case demo-scene] [--repeat 2] [--workdir DIR]
+    python benchmarks/slope_speed.py [--case demo-scene] [--repeat 2] [--paths ...] [--workdir DIR]
 
 Runs the case's seepage and slope stages once, then reruns each FreeFem++ run of the slope
-stage (the coarse pass in pass-0/ and the refined pass) from its folder with the compiled stress
-update and Newton matrix off (slopeStressKernel = slopeTangentKernel = 0: lib/mohr_coulomb.idp's
-vectorised mcReturnVec and the varf vTan) and on, alternating, so that both see the same
-machine. Both paths solve with MUMPS. Prints per pass and path the CPU seconds of FreeFem++
-(os.wait4), the Newton iterations and the critical value, which must not move.
+stage (the coarse pass in pass-0/ and the refined pass) from its folder along each path, in
+turn, so that all see the same machine:
+  script    the stress update and Newton matrix in the script (lib/mohr_coulomb.idp's vectorised
+            mcReturnVec, the varf vTan), FreeFEM's MUMPS solver
+  compiled  both compiled (plugins/slidepm_slope.cpp), FreeFEM's MUMPS solver (a new analysis
+            and LU every Newton iteration)
+  kept      compiled, the Newton matrix factorised with MUMPS's analysis kept
+            (plugins/slidepm_mumps.cpp, decision 0009): the shipped default
+Prints per pass and path the CPU seconds of FreeFem++ (os.wait4), the Newton iterations and the
+critical value, which must not move.
 """
 from __future__ import annotations
 
@@ -27,15 +32,19 @@ from orchestrator import freefem  # noqa: E402
 from orchestrator.case import load_case  # noqa: E402
 from orchestrator.pipeline import run_case  # noqa: E402
 
-KERNELS = ("slopeStressKernel", "slopeTangentKernel")
+PATHS = {
+    "script": {"slopeStressKernel": 0, "slopeTangentKernel": 0, "slopeKeptAnalysis": 0},
+    "compiled": {"slopeStressKernel": 1, "slopeTangentKernel": 1, "slopeKeptAnalysis": 0},
+    "kept": {"slopeStressKernel": 1, "slopeTangentKernel": 1, "slopeKeptAnalysis": 1},
+}
 
 
-def with_kernels(folder: Path, on: bool) -> None:
-    """Set both kernel switches of the folder's params.idp."""
+def with_path(folder: Path, path: str) -> None:
+    """Set the switches of ``path`` in the folder's params.idp."""
     params = folder / "params.idp"
     text = params.read_text()
-    for name in KERNELS:
-        text = re.sub(rf"(int {name} = )\d+;", rf"\g<1>{int(on)};", text)
+    for name, value in PATHS[path].items():
+        text = re.sub(rf"(int {name} = )\d+;", rf"\g<1>{value};", text)
     params.write_text(text)
 
 
@@ -59,6 +68,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="demo-scene")
     ap.add_argument("--repeat", type=int, default=2)
+    ap.add_argument("--paths", nargs="+", default=list(PATHS), choices=list(PATHS))
     ap.add_argument("--workdir", type=Path, default=None)
     args = ap.parse_args()
     work = args.workdir or Path(tempfile.mkdtemp(prefix="slidepm-slope-speed-"))
@@ -69,16 +79,16 @@ def main() -> int:
     rows = []
     for _ in range(args.repeat):
         for folder in passes:
-            for on in (False, True):
-                with_kernels(folder, on)
-                rows.append((folder.name if folder != stage else "refined", on, rerun(folder)))
+            for path in args.paths:
+                with_path(folder, path)
+                rows.append((folder.name if folder != stage else "refined", path, rerun(folder)))
     for folder in passes:
-        with_kernels(folder, True)
+        with_path(folder, "kept")
     print("| pass | path | CPU [s] | Newton iterations | critical value |")
     print("|---|---|---|---|---|")
-    for name, on, row in rows:
-        print(f"| {name} | {'compiled' if on else 'script'} | {row['cpu_s']:.1f} | "
-              f"{row['iterations']} | {row['value']:.6g} |")
+    for name, path, row in rows:
+        print(f"| {name} | {path} | {row['cpu_s']:.1f} | {row['iterations']} | "
+              f"{row['value']:.6g} |")
     print(f"\nrun folder: {work / case.name}")
     return 0
 

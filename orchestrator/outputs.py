@@ -194,6 +194,8 @@ FIELDS: dict[str, list[Output]] = {
         Output("gravity_cutbacks", "gravity step halvings"),
         Output("n_vertices", "mesh vertices"),
         Output("n_quadrature_points", "stress points"),
+        Output("n_analyses", "analyses (orderings) of the Newton matrix with the kept analysis (one per mesh; 0: FreeFEM's solver, which analyses every iteration)"),
+        Output("n_kept_factorisations", "Newton matrices factorised with the kept analysis"),
         Output("cpu_time", "CPU time of the analysis", "s"),
         Output("step_kind", "per step: 0 initial, 1 regular, 2 reduced or bisection"),
         Output("step_value", "per step: table depth [m], factor [-], load factor or settlement [m]",

@@ -70,6 +70,7 @@ def slope_params(layers: Iterable[Mapping], **overrides) -> dict:
         "slopeApexStiffness": 0.0,
         "slopeStressKernel": 1,
         "slopeTangentKernel": 1,
+        "slopeKeptAnalysis": 1,
         "slopeMaxSteps": 200,
         "slopeFootingDisp": 0.0,
         "slopeFootingSteps": 1,

@@ -207,12 +207,12 @@ def test_a_run_folder_carries_the_plugin_and_reruns_by_hand(tmp_path):
 
 
 def test_the_plugin_source_is_part_of_the_stages_fingerprints():
-    """The C++ a stage loads is an input of its fingerprint: the propagation's two plugins, the
-    slope's kernels; the seepage and the structure load none."""
+    """The C++ a stage loads is an input of its fingerprint: the propagation's plugins, the
+    slope's kernels and kept factorisation; the seepage and the structure load none."""
     script = (freefem.SCRIPTS_DIR / "propagation.edp").read_text()
     assert {"slidepm_lines", "slidepm_stokes", "slidepm_mumps"} <= set(freefem.loaded_plugins(script))
     slope_plugins = freefem.loaded_plugins((freefem.SCRIPTS_DIR / "slope.edp").read_text())
-    assert set(slope_plugins) == {"slidepm_slope"}
+    assert set(slope_plugins) == {"slidepm_slope", "slidepm_mumps"}
     assert "slpmMohrCoulombReturn" in slope_plugins["slidepm_slope"]
     for name in ("seepage.edp", "structure.edp"):
         assert freefem.loaded_plugins((freefem.SCRIPTS_DIR / name).read_text()) == {}

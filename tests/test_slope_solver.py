@@ -361,7 +361,9 @@ def test_the_compiled_kernels_give_the_scripts_answers(tmp_path, setup):
     tangent is not symmetric) taken to failure by strength reduction, and on the Prandtl
     footing's prescribed displacements (constrained rows): the same bracket, step by step the
     same iterations, the answers to 1e-9. A tangent 1 % off, or transposed, changes the
-    iterations."""
+    iterations. The compiled path is run with FreeFEM's MUMPS solver and with the kept analysis
+    of plugins/slidepm_mumps.cpp (one analysis for the whole run, in LU: the constrained rows
+    are identity rows, so even the footing's associated flow gives an unsymmetric matrix)."""
     if setup.startswith("periodic"):
         params, mesh = _strip_params(0.5, dilation=0.0), _strip_mesh(8)   # psi = 0: D not symmetric
         keys = ["factor_of_safety_converged", "factor_of_safety_diverged"]
@@ -373,15 +375,25 @@ def test_the_compiled_kernels_give_the_scripts_answers(tmp_path, setup):
         mesh = lambda p: sf.footing_mesh(p, 1.0, 6.0, 4.0, 0.1, 0.8)
         keys = ["footing_pressure"]
     runs = {}
-    for kernel in (0, 1):
-        runs[kernel] = sf.run_slope(tmp_path / str(kernel), mesh,
-                                    dict(params, slopeStressKernel=kernel, slopeTangentKernel=kernel))
-    r0, r1 = runs[0], runs[1]
-    assert r0["step_iterations"] == r1["step_iterations"] and len(r1["step_iterations"]) > 2
-    for key in keys:
-        assert np.allclose(r1[key], r0[key], rtol=1e-9, atol=0), key
-    assert r1["max_displacement_converged"] == pytest.approx(r0["max_displacement_converged"],
-                                                             rel=1e-8)
+    paths = {"script": (0, 0), "compiled": (1, 0)}
+    if freefem.plugin_build_arguments("slidepm_mumps"):
+        paths["kept analysis"] = (1, 1)
+    for name, (kernel, kept) in paths.items():
+        runs[name] = sf.run_slope(tmp_path / name.replace(" ", "-"), mesh,
+                                  dict(params, slopeStressKernel=kernel, slopeTangentKernel=kernel,
+                                       slopeKeptAnalysis=kept))
+    r0 = runs["script"]
+    assert len(r0["step_iterations"]) > 2 and r0["n_analyses"] == r0["n_kept_factorisations"] == 0
+    for name, r1 in runs.items():
+        assert r0["step_iterations"] == r1["step_iterations"], name
+        for key in keys:
+            assert np.allclose(r1[key], r0[key], rtol=1e-9, atol=0), (name, key)
+        assert r1["max_displacement_converged"] == pytest.approx(
+            r0["max_displacement_converged"], rel=1e-8), name
+    if "kept analysis" in runs:
+        kept = runs["kept analysis"]
+        assert kept["n_analyses"] == 1
+        assert kept["n_kept_factorisations"] >= sum(kept["step_iterations"])
 
 
 # ---------------------------------------------------------------------------------------------

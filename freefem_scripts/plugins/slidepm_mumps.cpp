@@ -13,6 +13,8 @@
 //                                 script then uses FreeFEM's solver; see below)
 //   slpmFactorise(A)              factorise the matrix A (n x n, FreeFEM's `matrix`); returns 1
 //                                 when the last analysis was reused, 0 when it was redone
+//   slpmFactoriseTriplets(I, J, V, n)  the same for the n x n matrix of the triplets (duplicates
+//                                 summed), without a FreeFEM matrix (slpmTangent's rows)
 //   slpmFactorisedSolve(b, x)     x = A^-1 b with the kept factorisation
 //   slpmFactorisationCounts(c)    c = [analyses, factorisations, symmetric ones, solves]
 // Built by orchestrator.freefem.build_plugin with SLPM_WITH_MUMPS and the MUMPS link flags when
@@ -60,6 +62,48 @@ double entry(const Rows &r, int i, int j) {
   const int *first = r.j + r.p[i], *last = r.j + r.p[i + 1];
   const int *q = std::lower_bound(first, last, j);
   return (q != last && *q == j) ? r.a[q - r.j] : 0.0;
+}
+
+// The n x n matrix of triplets in compressed rows, held by the arrays here: the triplets as they
+// are when they come sorted by row and column without duplicates (slpmTangent's), else sorted
+// and summed.
+struct OwnedRows {
+  std::vector<int> p, j;
+  std::vector<double> a;
+  Rows rows(long n) const {
+    Rows r;
+    r.n = n; r.p = p.data(); r.j = j.data(); r.a = a.data();
+    return r;
+  }
+};
+
+OwnedRows rowsOfTriplets(const KN<long> &I, const KN<long> &J, const KN<double> &V, long n) {
+  const long m = I.N();
+  if (J.N() != m || V.N() != m) ExecError("slpmFactoriseTriplets: I, J and V differ in length");
+  std::vector<long> order(m);
+  bool sorted = true;
+  for (long k = 0; k < m; k++) {
+    order[k] = k;
+    if (I[k] < 0 || I[k] >= n || J[k] < 0 || J[k] >= n)
+      ExecError("slpmFactoriseTriplets: an index is outside the n x n matrix");
+    if (k > 0 && (I[k] < I[k - 1] || (I[k] == I[k - 1] && J[k] <= J[k - 1]))) sorted = false;
+  }
+  if (!sorted)
+    std::stable_sort(order.begin(), order.end(), [&](long x, long y) {
+      return I[x] != I[y] ? I[x] < I[y] : J[x] < J[y];
+    });
+  OwnedRows o;
+  o.p.assign(n + 1, 0);
+  o.j.reserve(m); o.a.reserve(m);
+  long lastI = -1, lastJ = -1;
+  for (const long k : order) {
+    if (I[k] == lastI && J[k] == lastJ) { o.a.back() += V[k]; continue; }
+    o.j.push_back(int(J[k])); o.a.push_back(V[k]);
+    o.p[I[k] + 1]++;
+    lastI = I[k]; lastJ = J[k];
+  }
+  for (long r = 0; r < n; r++) o.p[r + 1] += o.p[r];
+  return o;
 }
 
 bool symmetric(const Rows &r) {
@@ -201,6 +245,18 @@ long factoriseMatrix(Matrice_Creuse<double> *const &A) {
 #endif
 }
 
+long factoriseTriplets(KN<long> *const &I, KN<long> *const &J, KN<double> *const &V, long const &n) {
+  if (n <= 0) ExecError("slpmFactoriseTriplets: the matrix size must be positive");
+#if SLPM_HAVE_MUMPS
+  const OwnedRows o = rowsOfTriplets(*I, *J, *V, n);
+  return kept().factorise(o.rows(n));
+#else
+  (void)I; (void)J; (void)V;
+  ExecError("slpmFactoriseTriplets: this plugin was built without MUMPS's headers (Debian: libmumps-seq-dev)");
+  return -1;
+#endif
+}
+
 long factorisedSolve(KN<double> *const &b, KN<double> *const &x) {
 #if SLPM_HAVE_MUMPS
   kept().solve(*b, *x);
@@ -229,6 +285,7 @@ static void InitSlidepmMumps() {
   typedef KN<double> *pA;
   Global.Add("slpmMumpsAvailable", "(", new OneOperator0<long>(mumpsAvailable));
   Global.Add("slpmFactorise", "(", new OneOperator1_<long, pM>(factoriseMatrix));
+  Global.Add("slpmFactoriseTriplets", "(", new OneOperator4_<long, KN<long> *, KN<long> *, pA, long>(factoriseTriplets));
   Global.Add("slpmFactorisedSolve", "(", new OneOperator2_<long, pA, pA>(factorisedSolve));
   Global.Add("slpmFactorisationCounts", "(", new OneOperator1_<long, pA>(factorisationCounts));
 }

@@ -98,6 +98,9 @@ def slope_params(case: Case) -> dict:
         # vectorised macro, the reference it is tested against
         "slopeStressKernel": 1,
         "slopeTangentKernel": 1,   # the compiled Newton matrix; 0: the varf it is the twin of
+        # the Newton matrix factorised with MUMPS's analysis kept (plugins/slidepm_mumps.cpp,
+        # decision 0009); 0: FreeFEM's MUMPS solver
+        "slopeKeptAnalysis": 1,
         "slopeMaxSteps": int(slope["max_steps"]),
         "slopeFootingDisp": 0.0,
         "slopeFootingSteps": 1,
