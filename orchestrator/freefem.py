@@ -178,6 +178,8 @@ def freefem_environment(extra_include: Sequence[Path] = (),
 _IDENTIFIER = re.compile(r"^[A-Za-z][A-Za-z0-9]+$")  # FreeFEM ignores one-letter macro names
 
 ParamValue = int | float | bool | Sequence[float] | Sequence[int]
+#: Numbers in one FreeFEM array literal, at most ("Sorry number of parameters > 1024").
+ARRAY_LITERAL_MAX = 1000
 
 
 def _format_real(value: float, name: str) -> str:
@@ -207,11 +209,18 @@ def format_params(values: Mapping[str, ParamValue], header: str = "") -> str:
                 # FreeFEM has no empty array literal; an array of size 0 is declared so.
                 kind = "int" if name.endswith("Int") else "real"
                 lines.append(f"{kind}[int] {name}(0);")
-            elif all(isinstance(v, (int,)) and not isinstance(v, bool) for v in items):
-                lines.append(f"int[int] {name} = [{', '.join(str(v) for v in items)}];")
             else:
-                body = ", ".join(_format_real(v, name) for v in items)
-                lines.append(f"real[int] {name} = [{body}];")
+                integers = all(isinstance(v, int) and not isinstance(v, bool) for v in items)
+                kind = "int" if integers else "real"
+                text = [str(v) if integers else _format_real(v, name) for v in items]
+                if len(text) <= ARRAY_LITERAL_MAX:
+                    lines.append(f"{kind}[int] {name} = [{', '.join(text)}];")
+                else:   # a literal holds at most 1024 numbers: declared, then filled by parts
+                    lines.append(f"{kind}[int] {name}({len(text)});")
+                    for start in range(0, len(text), ARRAY_LITERAL_MAX):
+                        part = text[start:start + ARRAY_LITERAL_MAX]
+                        lines.append(f"{name}({start}:{start + len(part) - 1}) = "
+                                     f"[{', '.join(part)}];")
         else:
             raise TypeError(f"parameter {name}: unsupported type {type(value).__name__}")
     return "\n".join(lines) + "\n"

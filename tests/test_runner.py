@@ -49,6 +49,19 @@ def test_happy_path_reads_params_and_writes_json(tmp_path):
     assert (tmp_path / "rerun.sh").is_file() and (tmp_path / "lib" / "json.idp").is_file()
 
 
+def test_an_array_longer_than_a_freefem_literal_arrives_whole(tmp_path):
+    """FreeFEM's array literal takes at most 1024 numbers: a longer array is declared and filled
+    by parts, and the script reads every value (2,500 reals: their count and sum)."""
+    values = [0.25 * k - 3.0 for k in range(2500)]
+    ff.write_params(tmp_path / "params.idp", {"inputValue": 1.0, "inputArray": values,
+                                              "inputCount": 2500})
+    text = (tmp_path / "params.idp").read_text()
+    assert "real[int] inputArray(2500);" in text and "inputArray(2000:2499) = [" in text
+    ff.run_script("with_params.edp", tmp_path, timeout=60, override_dirs=[BROKEN])
+    result = json.loads((tmp_path / "result.json").read_text())
+    assert result["values"] == values
+
+
 @pytest.mark.parametrize("script, error, code, quoted", [
     ("compile_error.edp", ff.FreeFemCompileError, 1, "Error line number 3"),
     ("load_error.edp", ff.FreeFemLoadError, 2, "no_such_plugin_slidepm"),
