@@ -71,7 +71,7 @@ def test_adaptive_pass_refines_along_the_failure_surface(tmp_path):
     assert json.loads((kept / "result.json").read_text())["critical_water_depth"] == \
         pytest.approx(first["critical_water_depth"], rel=1e-9)
     centroids, longest = triangle_sizes(tmp_path / "slope" / "mesh.msh")
-    surface = slope.triggered_figures(case, *slope.read_jump(kept))["failure_surface"]
+    surface = slope.triggered_values(case, *slope.read_jump(kept))["failure_surface"]
     lines = MultiLineString([LineString(part) for part in surface])
     distance = np.array([lines.distance(Point(c)) for c in centroids])
     assert np.median(longest[distance < 1.0]) < 1.3 * 1.0

@@ -1,6 +1,6 @@
 """Stage "propagation": the released mass flows down and hits the wall (``propagation.edp``).
 
-Result figures (units): peak_impact_force and peak_impact_force_windowed [N/m], peak_time,
+Result values (units): peak_impact_force and peak_impact_force_windowed [N/m], peak_time,
 arrival_time [s], residual_force [N/m], mass_error [-], volume_correction_total [-],
 n_remeshings, nodes_inside_max, checks {...}, equivalent_viscosity [Pa s] (and the Bingham
 calibration when used), plus every field of result.json. Files (the CSV columns named with
@@ -252,7 +252,7 @@ def _calibrate(case: Case, folder: Path, mass, lines, mu, progress) -> tuple[flo
         raise freefem.FreeFemError(SCRIPT, 3, f"{name} calibration found no run that reached "
                                    f"the wall: {result.message}", folder / "calibration")
     shutil.copytree(folders[result.best.factor], folder, dirs_exist_ok=True)
-    figures = {"calibration": {
+    values = {"calibration": {
         "parameter": cal["parameter"], "target_quantity": key, "target": target,
         "target_arrival": cal["target_arrival"], "target_peak_force": cal["target_peak_force"],
         "tolerance": cal["tolerance"], "converged": result.converged, "message": result.message,
@@ -260,7 +260,7 @@ def _calibrate(case: Case, folder: Path, mass, lines, mu, progress) -> tuple[flo
         "trials": [{"factor": t.factor, key: t.value, "ok": t.ok, "note": t.note}
                    for t in result.trials]}}
     warnings = [] if result.converged else [f"{name} calibration: {result.message}"]
-    return result.best.factor, figures, warnings
+    return result.best.factor, values, warnings
 
 
 def run(case: Case, folder: Path, progress=None, mass: list | None = None,
@@ -284,8 +284,8 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
         run_info = _solve(case, folder, mass, lines, mu, progress)
         elapsed, script = run_info.elapsed, str(run_info.script_source)
     raw = read_result_json(folder)
-    figures = dict(raw)
-    figures.update(equivalent_viscosity=mu, bingham_calibration=bingham,
+    values = dict(raw)
+    values.update(equivalent_viscosity=mu, bingham_calibration=bingham,
                    released_area=float(Polygon(mass).area), **extra)
     warnings = list(raw.get("warnings", [])) + warnings
     files = {"force": "force.csv", "pressure_at_peak": "pressure_at_peak.csv",
@@ -299,7 +299,7 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
             out.writelines(f"{h:.10g},{p:.10g}\n" for h, p in zip(heights, pressures))
         files["pressure_at_windowed_peak"] = "pressure_at_windowed_peak.csv"
         height, mean = wall_load_measures(heights, pressures)
-        figures.update(wall_flow_height_windowed=height, wall_mean_pressure_windowed=mean)
+        values.update(wall_flow_height_windowed=height, wall_mean_pressure_windowed=mean)
     checks = raw.get("checks", {})
     if checks and not checks.get("ok", False):
         failed = [k for k, v in checks.items() if k != "ok" and not v]
@@ -307,6 +307,6 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
                   else "try a smaller propagation.time_step or move_fraction, or a finer mesh")
         warnings.append(f"run checks failed: {', '.join(failed)} ({raw.get('stop_reason', '')}); "
                         f"{advice}")
-    return StageResult(NAME, folder, figures,
+    return StageResult(NAME, folder, values,
                        timings={"prepare": t_prep, "freefem": elapsed},
                        files=files, warnings=warnings)

@@ -1,7 +1,7 @@
 """Stage "seepage": steady Darcy flow in the slope model for a water table at a chosen depth.
 
 Prepares the run folder (mesh of the layers, params.idp), runs ``seepage.edp`` and reads its
-``result.json``. Result figures (units): discharge_in, discharge_out [m2/s per m width],
+``result.json``. Result values (units): discharge_in, discharge_out [m2/s per m width],
 discharge_balance [-] (relative mismatch), iterations, converged, phreatic_x/y [m], table_left,
 table_right [m], n_nodes, n_triangles, mesh_size [m].
 """
@@ -31,14 +31,14 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
     raw = read_result_json(folder)
     flow = max(raw["discharge_in"] or 0.0, raw["discharge_out"] or 0.0)
     balance = abs((raw["discharge_in"] or 0.0) - (raw["discharge_out"] or 0.0)) / flow if flow > 0 else 0.0
-    figures = dict(raw)
-    figures.update(discharge_balance=balance, mesh_size=case.section("slope")["mesh_size"],
+    values = dict(raw)
+    values.update(discharge_balance=balance, mesh_size=case.section("slope")["mesh_size"],
                    mesh_min_edge=info.min_size, mesh_max_edge=info.max_size)
     warnings = []
     if not raw["converged"]:
         warnings.append(f"seepage did not converge in {raw['iterations']} iterations (head step "
                         f"{raw['residual']:.2g}); raise seepage.max_iterations or seepage.transition")
-    return StageResult(NAME, folder, figures,
+    return StageResult(NAME, folder, values,
                        timings={"mesh": t_mesh, "freefem": run_info.elapsed,
                                 "solve": raw.get("solve_time", 0.0)},
                        files={"fields": "seepage.vtu", "mesh": "mesh.msh", "log": "freefem.log",

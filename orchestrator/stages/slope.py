@@ -3,7 +3,7 @@ the triggered mass.
 
 Runs ``slope.edp`` on the slope mesh, then builds the triggered mass from its
 ``displacement_jump.csv``: the convex hull of the nodes whose jump between the last converged
-and the first diverged step exceeds the threshold, clipped to the soil. Result figures (units):
+and the first diverged step exceeds the threshold, clipped to the soil. Result values (units):
 analysis_mode, failed, critical_water_depth [m] (bracket *_converged / *_diverged) or
 factor_of_safety [-] (bracket), triggered_area [m2 per m], triggered_polygon [[x, y], ...] [m],
 ground_surface_part / failure_surface [polylines, m], jump_threshold_used [m],
@@ -116,7 +116,7 @@ def read_jump(folder: Path) -> tuple[np.ndarray, np.ndarray]:
     return data[:, :2], data[:, 4]
 
 
-def triggered_figures(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
+def triggered_values(case: Case, points: np.ndarray, jump: np.ndarray) -> dict:
     """The triggered mass at the case's threshold, and its area at the sensitivity thresholds."""
     slope = case.section("slope")
     outline = slope_outline(case.data)
@@ -196,19 +196,19 @@ def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[s
                                   override_dirs=case.script_dirs, progress=progress)
     raw = read_result_json(folder)
     t1 = time.monotonic()
-    figures = dict(raw)
+    values = dict(raw)
     warnings = stalled_steps_warning(raw, case.section("slope"))
     if raw.get("failed") and (folder / "displacement_jump.csv").is_file():
-        figures.update(triggered_figures(case, *read_jump(folder)))
+        values.update(triggered_values(case, *read_jump(folder)))
         if not raw.get("initial_state_converged", True):
             warnings.append("the slope already fails at the starting water table (or under its "
                             "own weight): the mechanism is that of the initial state; start from "
                             "a deeper table (seepage.table_depth) to find the critical level")
-        if figures["triggered_area"] <= 0:
+        if values["triggered_area"] <= 0:
             warnings.append("the slope failed but no triggered mass was found at the threshold; "
                             "lower slope.jump_threshold")
     else:
-        figures.update(triggered_area=0.0, triggered_polygon=[], ground_surface_part=[],
+        values.update(triggered_area=0.0, triggered_polygon=[], ground_surface_part=[],
                        failure_surface=[])
         if not raw.get("initial_state_converged", True):
             warnings.append("the initial state (gravity, starting water table) did not converge: "
@@ -218,19 +218,19 @@ def _analyse(case: Case, folder: Path, progress, bands=()) -> tuple[dict, list[s
             warnings.append("the slope did not fail with the water table at the surface")
         elif raw.get("reached_max_factor_without_failure"):
             warnings.append("no failure up to slope.srf_max; raise it")
-    return figures, warnings, {"mesh": t_mesh, "freefem": run_info.elapsed,
+    return values, warnings, {"mesh": t_mesh, "freefem": run_info.elapsed,
                                "triggered_mass": time.monotonic() - t1,
                                "script": str(run_info.script_source)}
 
 
-def _pass_record(index: int, figures: dict, timings: dict, bands) -> dict:
+def _pass_record(index: int, values: dict, timings: dict, bands) -> dict:
     """What one analysis found (the adaptive passes' history)."""
     keys = ("n_triangles", "critical_water_depth_converged", "critical_water_depth_diverged",
             "critical_water_depth", "factor_of_safety_converged", "factor_of_safety_diverged",
             "factor_of_safety", "triggered_area")
     record = {"pass": index, "band_size": bands[0].size if bands else None,
               "band_width": bands[0].width if bands else None}
-    record.update({k: figures[k] for k in keys if k in figures})
+    record.update({k: values[k] for k in keys if k in values})
     record["time"] = timings["mesh"] + timings["freefem"] + timings["triggered_mass"]
     return record
 
@@ -255,15 +255,15 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
                     shutil.move(item, keep / item.name)
             if (folder / "lib").is_dir():   # what its rerun.sh loads and includes
                 shutil.copytree(folder / "lib", keep / "lib")
-        figures, pass_warnings, timings = _analyse(case, folder, progress, bands)
+        values, pass_warnings, timings = _analyse(case, folder, progress, bands)
         script = timings.pop("script")
         for key in totals:
             totals[key] += timings[key]
-        history.append(_pass_record(index, figures, timings, bands))
+        history.append(_pass_record(index, values, timings, bands))
         if index == slope["adapt_passes"]:
             warnings += pass_warnings
             break
-        surface = [part for part in figures.get("failure_surface") or [] if len(part) >= 2]
+        surface = [part for part in values.get("failure_surface") or [] if len(part) >= 2]
         if not surface:
             warnings += pass_warnings
             warnings.append(f"adaptive pass {index + 1} of {slope['adapt_passes']} not run: "
@@ -271,8 +271,8 @@ def run(case: Case, folder: Path, progress=None) -> StageResult:
             break
         bands = tuple(meshing.RefineBand(tuple(tuple(map(float, p)) for p in part), size, width)
                       for part in surface)
-    figures["adapt_history"] = history
-    return StageResult(NAME, folder, figures, timings=totals,
+    values["adapt_history"] = history
+    return StageResult(NAME, folder, values, timings=totals,
                        files={"converged": "slope_converged.vtu", "diverged": "slope_diverged.vtu",
                               "jump": "displacement_jump.csv", "mesh": "mesh.msh",
                               "log": "freefem.log", "script": script},

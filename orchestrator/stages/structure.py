@@ -3,7 +3,7 @@
 Meshes the members (one region each), labels the outer boundary (support, impacted wall, slab
 loads), writes the parameters of ``structure.edp`` and reads its result. The impact pressure is
 a table of height above the impacted wall's base [m] and pressure [Pa], from the case or from
-the propagation stage (``load`` argument). Result figures (units): first_yield_force, capacity,
+the propagation stage (``load`` argument). Result values (units): first_yield_force, capacity,
 peak_force (demand) [N over the loaded width; N/m for thickness 1 m], peak_displacement [m],
 drift_ratio [-], capacity_demand_ratio [-], damage_class (0 little or none, 1 medium,
 2 considerable), damage_state, plane_mode; curve arrays force / displacement.
@@ -240,12 +240,12 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
         for k, candidate in enumerate(loads):
             sub = folder / "load-cases" / str(k)
             runs.append(_run_one(case, sub, bg, candidate, progress) + (sub,))
-            values = _verdict_values(runs[-1][0], width)
+            verdict = _verdict_values(runs[-1][0], width)
             load_cases.append({"name": candidate.name, "window_end": candidate.window_end,
                                "resultant_height": candidate.resultant_height,
                                "pressure_height": list(candidate.heights),
                                "pressure": list(candidate.pressures),
-                               "folder": f"load-cases/{k}", **values})
+                               "folder": f"load-cases/{k}", **verdict})
         governing = min(range(len(loads)), key=lambda k: _severity(load_cases[k]))
         raw, info, run_info, _, sub = runs[governing]
         shutil.copytree(sub, folder, dirs_exist_ok=True)
@@ -253,10 +253,10 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
         elapsed = sum(r[2].elapsed for r in runs)
         t_mesh = sum(r[3] for r in runs)
     t_mesh += t_geometry
-    figures = dict(raw)
+    values = dict(raw)
     demand = raw.get("peak_force") or 0.0
     capacity = raw.get("capacity")
-    figures.update(
+    values.update(
         loaded_width=width,
         building_height=bg.height,
         peak_force_per_width=demand / width,
@@ -282,7 +282,7 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
         load_cases=load_cases,
     )
     warnings = []
-    drift = figures.get("drift_ratio")
+    drift = values.get("drift_ratio")
     if drift is not None and drift > 0.05:
         warnings.append(f"the roof moves {100 * drift:.3g} % of the building's height at the "
                         "demand: far beyond what a small-strain model describes (and beyond any "
@@ -293,7 +293,7 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
     if demand and capacity is not None and not raw.get("capacity_reached") and demand >= capacity:
         warnings.append("the demand exceeds the largest force traced but no plateau was reached: "
                         "raise structure.displacement_cap")
-    return StageResult(NAME, folder, figures,
+    return StageResult(NAME, folder, values,
                        timings={"mesh": t_mesh, "freefem": elapsed},
                        files={"curve": "curve.csv", "fields": "structure_final.vtu",
                               "fields_at_peak": "structure_peak.vtu", "mesh": "mesh.msh",
