@@ -2,9 +2,9 @@
 //
 // Each function here is the compiled twin of a FreeFEM function or loop of
 // lib/propagation_lines.idp (named at each function), which stays the readable definition and
-// is what the script runs with `propLinesKernel = 0`. Written as P1 expressions over 19 lines,
-// those loops took three quarters of the demo scene's step time (interpolating one expression
-// costs about 0.1 ms; the solve of a step 0.1 s). The arithmetic is written in the same order as
+// is what the script runs with `propLinesKernel = 0`. Written as P1 expressions over every line,
+// those loops took most of a step's time (docs/propagation-solver.md, "Compiled one-phase
+// step"; the measurements in docs/performance.md). The arithmetic is written in the same order as
 // the FreeFEM expressions, without fused multiply-adds, so that both give the same bits
 // (tests/test_propagation_kernels.py runs a flume with each and compares).
 //
