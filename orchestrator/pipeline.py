@@ -27,15 +27,14 @@ import time
 from pathlib import Path
 from typing import Callable, Sequence
 
-from shapely.geometry import LineString
-
-from . import __version__, coupling, figures, freefem, geometry
-from .case import Case, case_toml, slope_outline
+from . import __version__, figures, freefem
+from .case import Case, case_toml
 from .freefem import (FreeFemError, FreeFemNotFound, included_library, loaded_plugins,
                       resolve_script)
 from .stages import propagation, seepage, slope, structure
 from .outputs import units_map
-from .stages.base import StageResult, upgraded_entry, upgraded_stages
+from .stages.base import (HandOverError, NothingToDo, StageResult, upgraded_entry,
+                          upgraded_stages)
 
 STAGE_MODULES = {"seepage": seepage, "slope": slope, "propagation": propagation,
                  "structure": structure}
@@ -54,10 +53,6 @@ class StageFailed(RuntimeError):
 
 def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
-
-
-class HandOverError(RuntimeError):
-    pass
 
 
 class RunFolderError(RuntimeError):
@@ -116,85 +111,11 @@ def _claim_run_folder(case: Case, run_dir: Path):
     return lock
 
 
-class NothingToDo(RuntimeError):
-    """A stage has no input because of what an earlier stage found (e.g. the flow never reaches
-    the building): it is skipped with this reason, which is a result, not a failure."""
-
-
 def _hand_over(stage: str, results: dict[str, StageResult], case: Case | None = None) -> dict:
-    """Inputs a stage takes from the stages run before it in this case (coupling.py)."""
-    if stage == "propagation" and "slope" in results and case is not None:
-        fig = results["slope"].values
-        if not fig.get("triggered_polygon"):
-            raise HandOverError("the slope stage found no triggered mass: nothing to propagate")
-        failure = max((LineString(p) for p in fig["failure_surface"]), key=lambda g: g.length)
-        ground = geometry.ground_surface(slope_outline(case.data))
-        prop = case.section("propagation")
-        members = [m["polygon"] for m in case.section("structure")["members"]]
-        try:
-            lines, _ = coupling.scene_boundary(ground, failure, prop["profile"], members,
-                                               prop["building_x"], prop["runout_length"],
-                                               ground_condition=prop["ground_condition"],
-                                               ground_slip=prop["ground_slip"],
-                                               ground_friction_angle=prop["ground_friction_angle"],
-                                               ground_adhesion=prop["ground_adhesion"])
-        except ValueError as exc:
-            raise HandOverError(str(exc)) from None
-        mass, change = coupling.initial_mass(fig["triggered_polygon"], prop["mesh_size"])
-        if abs(change) > 0.01:
-            raise HandOverError(f"cleaning the triggered polygon changed its area by "
-                                f"{100 * change:.2g} %: refine propagation.mesh_size")
-        return {"mass": mass, "lines": lines}
-    if stage == "propagation" and case is not None and "slope" not in results \
-            and case.section("propagation").get("mass") is None:
-        raise HandOverError("the released mass comes from the slope stage, which has not run in "
-                            "this run folder: run it too (--stages slope propagation) or give "
-                            "propagation.mass")
-    if stage == "structure" and case is not None and "propagation" not in results \
-            and case.section("structure")["load"].get("pressure") is None:
-        raise HandOverError("the impact load comes from the propagation stage, which has not run "
-                            "in this run folder: run it too or give structure.load.pressure")
-    if stage == "structure" and "propagation" in results:
-        prop = results["propagation"]
-        if prop.values.get("arrival_time", -1) < 0 \
-                and not prop.values.get("checks", {}).get("completed", True):
-            raise HandOverError(
-                f"the flow had not reached the building when the propagation stopped at "
-                f"t = {prop.values.get('t_end', 0):.4g} s, before propagation.end_time "
-                f"({prop.values.get('stop_reason', '')}): raise run.time_limit or coarsen "
-                "propagation.mesh_size, and rerun")
-        if not prop.values.get("checks", {}).get("completed", True):
-            raise HandOverError(
-                f"the propagation stopped at t = {prop.values.get('t_end', 0):.4g} s, before "
-                f"propagation.end_time ({prop.values.get('stop_reason', '')}): the flow had hit "
-                f"the building, but its force so far ("
-                f"{prop.values.get('peak_impact_force_windowed', 0) / 1e3:.4g} kN/m, windowed) "
-                "need not be its peak, and a damage class from it could be too mild: raise "
-                "run.time_limit or coarsen propagation.mesh_size, and rerun (the flow's results "
-                f"so far are kept in {prop.folder})")
-        if prop.values.get("arrival_time", -1) < 0:
-            raise NothingToDo("the flow did not reach the building's wall within "
-                              "propagation.end_time: no impact load, the building is not hit "
-                              "(lengthen propagation.end_time if the flow was still moving)")
-        heights, pressures, peak = coupling.wall_pressure_at_peak(
-            prop.folder, prop.values["peak_impact_force_windowed"])
-        load = structure.ImpactLoad(heights, pressures, peak, "windowed peak",
-                                    prop.values.get("peak_windowed_time"),
-                                    coupling.resultant_height(heights, pressures))
-        largest_moment = case is not None and case.section("structure")["load"]["largest_moment"]
-        force_csv, wall_csv = prop.folder / "force.csv", prop.folder / "wall_pressure.csv"
-        if not largest_moment or not (force_csv.is_file() and wall_csv.is_file()):
-            return {"load": load}
-        window = float(case.section("propagation")["force_window"])
-        found = coupling.impact_load_candidates(force_csv, wall_csv, window,
-                                                prop.values["peak_windowed_time"])
-        if len(found) == 1:
-            return {"load": load}
-        other = found[1]
-        return {"load": load, "candidates": [load, structure.ImpactLoad(
-            other.heights, other.pressures, other.windowed_force, other.name, other.window_end,
-            other.resultant_height)]}
-    return {}
+    """Inputs a stage takes from the stages run before it in this case: its module's
+    ``inputs_from`` (raising HandOverError, or NothingToDo when there is nothing to compute)."""
+    inputs_from = getattr(STAGE_MODULES[stage], "inputs_from", None)
+    return inputs_from(results, case) if inputs_from is not None else {}
 
 
 def _write_resolved_case(case: Case, path: Path) -> None:

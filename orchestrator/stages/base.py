@@ -10,6 +10,15 @@ from typing import Any
 from ..freefem import FreeFemError
 
 
+class HandOverError(RuntimeError):
+    """A stage's inputs cannot be taken from the stages before it (what and how to fix it)."""
+
+
+class NothingToDo(RuntimeError):
+    """A stage has no input because of what an earlier stage found (e.g. the flow never reaches
+    the building): it is skipped with this reason, which is a result, not a failure."""
+
+
 @dataclass
 class StageResult:
     """One stage's values (the numbers of its result.json plus what Python derived), its

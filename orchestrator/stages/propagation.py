@@ -18,12 +18,12 @@ from dataclasses import replace
 import math
 from pathlib import Path
 
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Polygon
 
-from .. import calibration, freefem, rheology, tables
-from ..case import Case, CaseError, Problem
+from .. import calibration, coupling, freefem, geometry, rheology, tables
+from ..case import Case, CaseError, Problem, slope_outline
 from ..coupling import BoundaryLine, line_params, wall_load_measures, windowed_wall_pressure
-from .base import StageResult, read_result_json
+from .base import HandOverError, StageResult, read_result_json
 
 NAME = "propagation"
 SCRIPT = "propagation.edp"
@@ -310,3 +310,36 @@ def run(case: Case, folder: Path, progress=None, mass: list | None = None,
     return StageResult(NAME, folder, values,
                        timings={"prepare": t_prep, "freefem": elapsed},
                        files=files, warnings=warnings)
+
+
+def inputs_from(results: dict[str, StageResult], case: Case | None) -> dict:
+    """The flow's inputs from the stages before it in this run: the triggered mass and the
+    scene's boundary lines from the slope stage (HandOverError when they cannot be had)."""
+    if "slope" in results and case is not None:
+        fig = results["slope"].values
+        if not fig.get("triggered_polygon"):
+            raise HandOverError("the slope stage found no triggered mass: nothing to propagate")
+        failure = max((LineString(p) for p in fig["failure_surface"]), key=lambda g: g.length)
+        ground = geometry.ground_surface(slope_outline(case.data))
+        prop = case.section("propagation")
+        members = [m["polygon"] for m in case.section("structure")["members"]]
+        try:
+            lines, _ = coupling.scene_boundary(ground, failure, prop["profile"], members,
+                                               prop["building_x"], prop["runout_length"],
+                                               ground_condition=prop["ground_condition"],
+                                               ground_slip=prop["ground_slip"],
+                                               ground_friction_angle=prop["ground_friction_angle"],
+                                               ground_adhesion=prop["ground_adhesion"])
+        except ValueError as exc:
+            raise HandOverError(str(exc)) from None
+        mass, change = coupling.initial_mass(fig["triggered_polygon"], prop["mesh_size"])
+        if abs(change) > 0.01:
+            raise HandOverError(f"cleaning the triggered polygon changed its area by "
+                                f"{100 * change:.2g} %: refine propagation.mesh_size")
+        return {"mass": mass, "lines": lines}
+    if case is not None and "slope" not in results \
+            and case.section("propagation").get("mass") is None:
+        raise HandOverError("the released mass comes from the slope stage, which has not run in "
+                            "this run folder: run it too (--stages slope propagation) or give "
+                            "propagation.mass")
+    return {}

@@ -18,10 +18,10 @@ from pathlib import Path
 import numpy as np
 from shapely.geometry import Polygon
 
-from .. import freefem, geometry, meshing
+from .. import coupling, freefem, geometry, meshing
 from ..case import Case, structure_support_level
 from ..coupling import resultant_height
-from .base import StageResult, read_result_json
+from .base import HandOverError, NothingToDo, StageResult, read_result_json
 
 NAME = "structure"
 SCRIPT = "structure.edp"
@@ -299,3 +299,54 @@ def run(case: Case, folder: Path, progress=None, load: ImpactLoad | None = None,
                               "fields_at_peak": "structure_peak.vtu", "mesh": "mesh.msh",
                               "log": "freefem.log", "script": str(run_info.script_source)},
                        warnings=warnings)
+
+
+def inputs_from(results: dict[str, StageResult], case: Case | None) -> dict:
+    """The building's load from the flow in this run: the windowed peak's distribution and,
+    with structure.load.largest_moment, the window of the largest base moment (HandOverError
+    when the flow cannot give them, NothingToDo when it never reached the building)."""
+    if case is not None and "propagation" not in results \
+            and case.section("structure")["load"].get("pressure") is None:
+        raise HandOverError("the impact load comes from the propagation stage, which has not run "
+                            "in this run folder: run it too or give structure.load.pressure")
+    if "propagation" in results:
+        prop = results["propagation"]
+        if prop.values.get("arrival_time", -1) < 0 \
+                and not prop.values.get("checks", {}).get("completed", True):
+            raise HandOverError(
+                f"the flow had not reached the building when the propagation stopped at "
+                f"t = {prop.values.get('t_end', 0):.4g} s, before propagation.end_time "
+                f"({prop.values.get('stop_reason', '')}): raise run.time_limit or coarsen "
+                "propagation.mesh_size, and rerun")
+        if not prop.values.get("checks", {}).get("completed", True):
+            raise HandOverError(
+                f"the propagation stopped at t = {prop.values.get('t_end', 0):.4g} s, before "
+                f"propagation.end_time ({prop.values.get('stop_reason', '')}): the flow had hit "
+                f"the building, but its force so far ("
+                f"{prop.values.get('peak_impact_force_windowed', 0) / 1e3:.4g} kN/m, windowed) "
+                "need not be its peak, and a damage class from it could be too mild: raise "
+                "run.time_limit or coarsen propagation.mesh_size, and rerun (the flow's results "
+                f"so far are kept in {prop.folder})")
+        if prop.values.get("arrival_time", -1) < 0:
+            raise NothingToDo("the flow did not reach the building's wall within "
+                              "propagation.end_time: no impact load, the building is not hit "
+                              "(lengthen propagation.end_time if the flow was still moving)")
+        heights, pressures, peak = coupling.wall_pressure_at_peak(
+            prop.folder, prop.values["peak_impact_force_windowed"])
+        load = ImpactLoad(heights, pressures, peak, "windowed peak",
+                                    prop.values.get("peak_windowed_time"),
+                                    coupling.resultant_height(heights, pressures))
+        largest_moment = case is not None and case.section("structure")["load"]["largest_moment"]
+        force_csv, wall_csv = prop.folder / "force.csv", prop.folder / "wall_pressure.csv"
+        if not largest_moment or not (force_csv.is_file() and wall_csv.is_file()):
+            return {"load": load}
+        window = float(case.section("propagation")["force_window"])
+        found = coupling.impact_load_candidates(force_csv, wall_csv, window,
+                                                prop.values["peak_windowed_time"])
+        if len(found) == 1:
+            return {"load": load}
+        other = found[1]
+        return {"load": load, "candidates": [load, ImpactLoad(
+            other.heights, other.pressures, other.windowed_force, other.name, other.window_end,
+            other.resultant_height)]}
+    return {}
