@@ -319,6 +319,30 @@ def is_upstream(u: Uncertain) -> bool:
     return u.key.split(".", 1)[0] != "structure"
 
 
+def feeds_the_slope(u: Uncertain) -> bool:
+    """Whether the key feeds the seepage or the slope stage (and so every stage after them)."""
+    return u.key.split(".", 1)[0] in ("seepage", "slope")
+
+
+def run_phases(uncertain: Sequence[Uncertain], values: np.ndarray) -> list[list[int]]:
+    """The samples in the order that lets them share their upstream stages: one sample of each
+    distinct slope (its seepage and slope inputs), then one of each distinct flow not among
+    those, then the rest (the buildings). Samples of one phase run in parallel; each phase
+    reuses what the ones before computed, so no two samples compute the same stage at once."""
+    slope_keys = [j for j, u in enumerate(uncertain) if feeds_the_slope(u)]
+    flow_keys = [j for j, u in enumerate(uncertain) if is_upstream(u)]
+    phases, taken = [], set()
+    for keys in (slope_keys, flow_keys):
+        leaders: dict[tuple, int] = {}
+        for k, row in enumerate(values):
+            leaders.setdefault(tuple(float(row[j]) for j in keys), k)
+        phase = sorted(k for k in leaders.values() if k not in taken)
+        taken.update(phase)
+        phases.append(phase)
+    phases.append([k for k in range(len(values)) if k not in taken])
+    return [phase for phase in phases if phase]
+
+
 def upstream_uncertain(uncertain: Sequence[Uncertain]) -> bool:
     """True when an uncertain key feeds a stage before the structure (then every sample has its
     own flow); False when only the building is uncertain (one flow serves every sample)."""
@@ -350,9 +374,10 @@ def run_ensemble(case_path, uncertain: Sequence[Uncertain], values: np.ndarray, 
     sample: its inputs, status, damage class, the followed values and ``intensity_keys``.
 
     A sample's stages whose inputs another finished sample already computed are copied from it
-    (the pipeline's fingerprints). Samples with the same upstream inputs (all of them when only
-    the building is uncertain; the groups of group_flows) share one flow: one sample of each
-    group runs first, then the rest, which reuse its flow. A killed ensemble resumes where it
+    (the pipeline's fingerprints). The samples run in the phases of run_phases: one sample of
+    each distinct slope first, then one of each distinct flow, then the rest, so that samples
+    with the same slope or flow (all of them when only the building is uncertain; the groups of
+    group_flows) compute it once and reuse it. A killed ensemble resumes where it
     stopped: rerun the same command (same samples by the seed), and the finished samples'
     stages are reused from their folders. Results are gathered as samples finish."""
     out = Path(out)
@@ -361,12 +386,7 @@ def run_ensemble(case_path, uncertain: Sequence[Uncertain], values: np.ndarray, 
                  for row in values]
     records: list[dict | None] = [None] * len(values)
     t0 = time.monotonic()
-    up = [j for j, u in enumerate(uncertain) if is_upstream(u)]
-    leaders: dict[tuple, int] = {}
-    for k, row in enumerate(values):
-        leaders.setdefault(tuple(float(row[j]) for j in up), k)
-    first = sorted(leaders.values())
-    rest = [k for k in range(len(values)) if k not in set(first)]
+    phases = run_phases(uncertain, values)
 
     def record(k: int, result: dict) -> None:
         records[k] = {"sample": k, "inputs": {u.key: float(values[k][j]) for j, u in enumerate(uncertain)},
@@ -380,7 +400,7 @@ def run_ensemble(case_path, uncertain: Sequence[Uncertain], values: np.ndarray, 
              f"{result['damage_class']} ({result['wall_time']:.1f} s; about {rest:.0f} s left)")
 
     with _executor(workers, scheduler, out) as pool:
-        for phase in (first, rest):          # the flows, then the buildings that reuse them
+        for phase in phases:          # the slopes, the flows, then the buildings that reuse them
             futures = {pool.submit(_run_one, str(case_path), overrides[k], str(out), k,
                                    allow_scripts, list(intensity_keys)): k for k in phase}
             for future in as_completed(futures):

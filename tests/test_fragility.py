@@ -310,6 +310,22 @@ def test_grouped_flows_share_their_upstream_draws_and_run_first(monkeypatch, tmp
         fragility.group_flows(uncertain[2:], values[:, 2:], 4, "lhs", 0)
 
 
+def test_samples_run_in_phases_so_that_none_computes_a_shared_stage_twice():
+    """run_phases: one sample of each distinct slope, then one of each distinct flow, then the
+    buildings. With only a flow key uncertain (the demo scene's ensemble) the first sample runs
+    alone and computes the shared slope, which the other seven then reuse in parallel; with only
+    the building uncertain, one sample computes the slope and the flow for all."""
+    flow = [fragility.parse_uncertain("propagation.bingham.viscosity=lognormal(50,0.3)"),
+            fragility.parse_uncertain("structure.materials[0].yield_stress=lognormal(1.5e6,0.15)")]
+    values = fragility.sample(flow, 8, "lhs", seed=1)
+    assert fragility.run_phases(flow, values) == [[0], [1, 2, 3, 4, 5, 6, 7]]
+    building = flow[1:]
+    assert fragility.run_phases(building, values[:, 1:]) == [[0], [1, 2, 3, 4, 5, 6, 7]]
+    slope = [fragility.parse_uncertain("slope.layers[0].cohesion=lognormal(5000,0.3)"), *flow]
+    rows = np.array([[1.0, 10.0, 5.0], [1.0, 20.0, 6.0], [2.0, 10.0, 7.0], [1.0, 10.0, 8.0]])
+    assert fragility.run_phases(slope, rows) == [[0, 2], [1], [3]]
+
+
 @pytest.mark.parametrize("args, words", [
     (["--uncertain", "structure.mesh_size=uniform(0.2,0.3)", "--flows", "2"], "nothing to group"),
     (["--uncertain", "structure.mesh_size=uniform(0.2,0.3)",
