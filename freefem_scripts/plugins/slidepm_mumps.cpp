@@ -16,7 +16,8 @@
 //   slpmFactoriseTriplets(I, J, V, n)  the same for the n x n matrix of the triplets (duplicates
 //                                 summed), without a FreeFEM matrix (slpmTangent's rows)
 //   slpmFactorisedSolve(b, x)     x = A^-1 b with the kept factorisation
-//   slpmFactorisationCounts(c)    c = [analyses, factorisations, symmetric ones, solves]
+//   slpmFactorisationCounts(c)    c = [analyses, factorisations, symmetric ones, solves, the
+//                                 largest relative residual |A x - b| / |b| of a solve]
 // Built by orchestrator.freefem.build_plugin with SLPM_WITH_MUMPS and the MUMPS link flags when
 // MUMPS's header and sequential library are installed (Debian: libmumps-seq-dev); without them,
 // slpmMumpsAvailable() is 0 and the other functions stop the script with an error.
@@ -139,6 +140,7 @@ class Kept {
         for (int k = r.p[i]; k < r.p[i + 1]; k++)
           if (sym == 0 || r.j[k] >= i) { irn_.push_back(i + 1); jcn_.push_back(r.j[k] + 1); }
     }
+    full_.assign(r.a, r.a + r.p[r.n]);
     a_.clear();
     for (int i = 0; i < r.n; i++)
       for (int k = r.p[i]; k < r.p[i + 1]; k++)
@@ -174,11 +176,21 @@ class Kept {
     id_.lrhs = int(n_);
     run(3, "solve");
     solves_++;
+    // the relative residual |A x - b| / |b| (max norms), the worst kept for the counts
+    double rmax = 0, bmax = 0;
+    for (long i = 0; i < n_; i++) {
+      double s = -b[i];
+      for (int k = rowPtr_[i]; k < rowPtr_[i + 1]; k++) s += full_[k] * x[col_[k]];
+      rmax = std::max(rmax, std::fabs(s));
+      bmax = std::max(bmax, std::fabs(b[i]));
+    }
+    if (bmax > 0) worstResidual_ = std::max(worstResidual_, rmax / bmax);
   }
 
   void counts(KN<double> &c) const {
-    c.resize(4);
+    c.resize(5);
     c[0] = analyses_; c[1] = factorisations_; c[2] = symmetricOnes_; c[3] = solves_;
+    c[4] = worstResidual_;
   }
 
  private:
@@ -223,7 +235,8 @@ class Kept {
   int sym_ = -1;
   long n_ = 0;
   std::vector<int> rowPtr_, col_, irn_, jcn_;
-  std::vector<double> a_;
+  std::vector<double> a_, full_;
+  double worstResidual_ = 0;
   long analyses_ = 0, factorisations_ = 0, symmetricOnes_ = 0, solves_ = 0;
 };
 
@@ -272,10 +285,10 @@ long factorisationCounts(KN<double> *const &c) {
 #if SLPM_HAVE_MUMPS
   kept().counts(*c);
 #else
-  c->resize(4);
+  c->resize(5);
   *c = 0.0;
 #endif
-  return 4;
+  return 5;
 }
 
 }  // namespace

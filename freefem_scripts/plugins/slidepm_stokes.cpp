@@ -626,6 +626,82 @@ long triangleVertices(pmesh const &pTh, KN<long> *const &pT) {
   return Th.nt;
 }
 
+// The viscoplastic law of lib/propagation_rheology.idp per triangle, the compiled twins of its
+// P0 expressions (the same operations in the same order). Par = [m (regularisation time, s),
+// K (consistency, Pa s^n), n (flow index)]; GD the strain-rate magnitude [1/s], TAU the yield
+// stress [Pa], one per triangle.
+struct Law {
+  double m, K, n;
+};
+
+Law lawOf(const KN<double> &par) {
+  if (par.N() < 3) ExecError("slpmEffectiveViscosity: the law needs [regularisation time, consistency, flow index]");
+  return {par[0], par[1], par[2]};
+}
+
+void checkLaw(const KN<double> &gd, const KN<double> &tau, const char *who) {
+  if (gd.N() != tau.N()) ExecError((std::string(who) + ": strain rates and yield stresses differ in size").c_str());
+}
+
+// propEffectiveViscosity: mu = K max(gd, 1/m)^(n-1) + tau_y (1 - exp(-m gd)) / gd (its small-m gd
+// branch m (1 - m gd / 2)). Out: MU [Pa s]. Returns the number of triangles.
+long effectiveViscosity(KN<double> *const &pGD, KN<double> *const &pTau, KN<double> *const &pPar,
+                        KN<double> *const &pMu) {
+  const KN<double> &GD = *pGD, &TAU = *pTau;
+  checkLaw(GD, TAU, "slpmEffectiveViscosity");
+  const Law law = lawOf(*pPar);
+  KN<double> &MU = *pMu;
+  MU.resize(GD.N());
+  for (long k = 0; k < GD.N(); k++) {
+    const double gd = GD[k], x = law.m * gd;
+    const double plastic = (x < 1.0e-6) ? law.m * (1.0 - 0.5 * x) : (1.0 - std::exp(-x)) / std::max(gd, 1.0e-12);
+    const double power = std::pow(std::max(gd, 1.0 / law.m), law.n - 1.0);
+    MU[k] = law.K * power + TAU[k] * plastic;
+  }
+  return GD.N();
+}
+
+// propViscosityTangent: the Newton coefficient 4 mu'(gd) / gd of the law (0 where nothing
+// shears). Out: TAN. Returns the number of triangles.
+long viscosityTangent(KN<double> *const &pGD, KN<double> *const &pTau, KN<double> *const &pPar,
+                      KN<double> *const &pTan) {
+  const KN<double> &GD = *pGD, &TAU = *pTau;
+  checkLaw(GD, TAU, "slpmViscosityTangent");
+  const Law law = lawOf(*pPar);
+  KN<double> &TAN = *pTan;
+  TAN.resize(GD.N());
+  for (long k = 0; k < GD.N(); k++) {
+    const double gd = GD[k], x = law.m * gd, g = std::max(gd, 1.0e-12);
+    const double d = (x < 1.0e-3) ? TAU[k] * std::pow(law.m, 2.0) * (-0.5 + x / 3.0)
+                                  : TAU[k] * (law.m * std::exp(-x) / g - (1.0 - std::exp(-x)) / std::pow(g, 2.0));
+    const double p = (gd * law.m > 1.0) ? law.K * (law.n - 1.0) * std::pow(g, law.n - 2.0) : 0.0;
+    TAN[k] = (gd > 1.0e-12) ? 4.0 * (d + p) / g : 0.0;
+  }
+  return GD.N();
+}
+
+// propStressMismatch: the relative L2 misfit over the mesh between the law's stress at the new
+// strain rates, muNew gdNew, and the stress the solve assumed, muUsed gdNew + tanUsed gdUsed^2
+// (gdNew - gdUsed) / 4 (the tangent term of a Newton iteration; 0 for Picard). Per triangle
+// values, weighted by the triangles' areas.
+double stressMisfit(pmesh const &pTh, KN<double> *const &pMuUsed, KN<double> *const &pTanUsed,
+                    KN<double> *const &pGdUsed, KN<double> *const &pMuNew, KN<double> *const &pGdNew) {
+  const Mesh &Th = *pTh;
+  const KN<double> &muU = *pMuUsed, &tanU = *pTanUsed, &gdU = *pGdUsed, &muN = *pMuNew, &gdN = *pGdNew;
+  const long nt = Th.nt;
+  if (muU.N() != nt || tanU.N() != nt || gdU.N() != nt || muN.N() != nt || gdN.N() != nt)
+    ExecError("slpmStressMisfit: the fields do not match the mesh");
+  double num = 0, den = 0;
+  for (long k = 0; k < nt; k++) {
+    const double A = Th[k].area;
+    const double lin = muU[k] * gdN[k] + 0.25 * tanU[k] * std::pow(gdU[k], 2.0) * (gdN[k] - gdU[k]);
+    const double law = muN[k] * gdN[k];
+    num += A * (law - lin) * (law - lin);
+    den += A * law * law;
+  }
+  return den > 0 ? std::sqrt(num / den) : 0.0;
+}
+
 }  // namespace
 
 static void InitSlidepmStokes() {
@@ -634,6 +710,9 @@ static void InitSlidepmStokes() {
   Global.Add("slpmStokesAssemble", "(", new OneOperator5_<long, pmesh, pA, pA, pM, pA>(stokesAssemble));
   Global.Add("slpmWallForces", "(", new OneOperator6_<long, pmesh, pA, pA, pA, long, pA>(wallForces));
   Global.Add("slpmTriangleVertices", "(", new OneOperator2_<long, pmesh, KN<long> *>(triangleVertices));
+  Global.Add("slpmEffectiveViscosity", "(", new OneOperator4_<long, pA, pA, pA, pA>(effectiveViscosity));
+  Global.Add("slpmViscosityTangent", "(", new OneOperator4_<long, pA, pA, pA, pA>(viscosityTangent));
+  Global.Add("slpmStressMisfit", "(", new OneOperator6_<double, pmesh, pA, pA, pA, pA, pA>(stressMisfit));
   Global.Add("slpmStokesRecover", "(", new OneOperator6_<long, pmesh, pA, pA, pA, pA, pA>(stokesRecover));
   Global.Add("slpmStrainRate", "(", new OneOperator6_<long, pmesh, pA, pA, pA, pA, pA>(strainRateOf));
   Global.Add("slpmVertexXY", "(", new OneOperator3_<long, pmesh, pA, pA>(vertexXY));
