@@ -258,6 +258,7 @@ FIELDS: dict[str, list[Output]] = {
         Output("n_release_updates", "re-solves after releases done by correcting the last factorisation"),
         Output("n_analyses", "analyses (orderings) of the compiled step's system: one per factorisation with FreeFEM's solver, one per mesh with the kept analysis"),
         Output("n_symmetric_factorisations", "factorisations of the compiled step's system in symmetric LDL^T (the rest in LU)"),
+        Output("solve_residual_max", "with the kept analysis: the largest relative residual |A x - b| / |b| (max norms) of the step's solves", "-"),
         Output("n_retried_steps", "steps retried with a smaller time step"),
         Output("n_rejected_steps", "steps rejected"),
         Output("n_inverted_steps", "steps that inverted a triangle"),
