@@ -639,45 +639,42 @@ Law lawOf(const KN<double> &par) {
   return {par[0], par[1], par[2]};
 }
 
-void checkLaw(const KN<double> &gd, const KN<double> &tau, const char *who) {
-  if (gd.N() != tau.N()) ExecError((std::string(who) + ": strain rates and yield stresses differ in size").c_str());
+// OUT[k] = f(law, GD[k], TAU[k]) for every triangle k. Returns the number of triangles.
+template <class F>
+long perTriangle(KN<double> *const &pGD, KN<double> *const &pTau, KN<double> *const &pPar,
+                 KN<double> *const &pOut, const char *who, F f) {
+  const KN<double> &GD = *pGD, &TAU = *pTau;
+  if (GD.N() != TAU.N()) ExecError((std::string(who) + ": strain rates and yield stresses differ in size").c_str());
+  const Law law = lawOf(*pPar);
+  KN<double> &OUT = *pOut;
+  OUT.resize(GD.N());
+  for (long k = 0; k < GD.N(); k++) OUT[k] = f(law, GD[k], TAU[k]);
+  return GD.N();
 }
 
 // propEffectiveViscosity: mu = K max(gd, 1/m)^(n-1) + tau_y (1 - exp(-m gd)) / gd (its small-m gd
-// branch m (1 - m gd / 2)). Out: MU [Pa s]. Returns the number of triangles.
+// branch m (1 - m gd / 2)) [Pa s].
 long effectiveViscosity(KN<double> *const &pGD, KN<double> *const &pTau, KN<double> *const &pPar,
                         KN<double> *const &pMu) {
-  const KN<double> &GD = *pGD, &TAU = *pTau;
-  checkLaw(GD, TAU, "slpmEffectiveViscosity");
-  const Law law = lawOf(*pPar);
-  KN<double> &MU = *pMu;
-  MU.resize(GD.N());
-  for (long k = 0; k < GD.N(); k++) {
-    const double gd = GD[k], x = law.m * gd;
+  return perTriangle(pGD, pTau, pPar, pMu, "slpmEffectiveViscosity", [](const Law &law, double gd, double tau) {
+    const double x = law.m * gd;
     const double plastic = (x < 1.0e-6) ? law.m * (1.0 - 0.5 * x) : (1.0 - std::exp(-x)) / std::max(gd, 1.0e-12);
     const double power = std::pow(std::max(gd, 1.0 / law.m), law.n - 1.0);
-    MU[k] = law.K * power + TAU[k] * plastic;
-  }
-  return GD.N();
+    return law.K * power + tau * plastic;
+  });
 }
 
 // propViscosityTangent: the Newton coefficient 4 mu'(gd) / gd of the law (0 where nothing
-// shears). Out: TAN. Returns the number of triangles.
+// shears).
 long viscosityTangent(KN<double> *const &pGD, KN<double> *const &pTau, KN<double> *const &pPar,
                       KN<double> *const &pTan) {
-  const KN<double> &GD = *pGD, &TAU = *pTau;
-  checkLaw(GD, TAU, "slpmViscosityTangent");
-  const Law law = lawOf(*pPar);
-  KN<double> &TAN = *pTan;
-  TAN.resize(GD.N());
-  for (long k = 0; k < GD.N(); k++) {
-    const double gd = GD[k], x = law.m * gd, g = std::max(gd, 1.0e-12);
-    const double d = (x < 1.0e-3) ? TAU[k] * std::pow(law.m, 2.0) * (-0.5 + x / 3.0)
-                                  : TAU[k] * (law.m * std::exp(-x) / g - (1.0 - std::exp(-x)) / std::pow(g, 2.0));
+  return perTriangle(pGD, pTau, pPar, pTan, "slpmViscosityTangent", [](const Law &law, double gd, double tau) {
+    const double x = law.m * gd, g = std::max(gd, 1.0e-12);
+    const double d = (x < 1.0e-3) ? tau * std::pow(law.m, 2.0) * (-0.5 + x / 3.0)
+                                  : tau * (law.m * std::exp(-x) / g - (1.0 - std::exp(-x)) / std::pow(g, 2.0));
     const double p = (gd * law.m > 1.0) ? law.K * (law.n - 1.0) * std::pow(g, law.n - 2.0) : 0.0;
-    TAN[k] = (gd > 1.0e-12) ? 4.0 * (d + p) / g : 0.0;
-  }
-  return GD.N();
+    return (gd > 1.0e-12) ? 4.0 * (d + p) / g : 0.0;
+  });
 }
 
 // propStressMismatch: the relative L2 misfit over the mesh between the law's stress at the new
