@@ -28,7 +28,7 @@ fi
 # the optional package: tried once per machine, never with a password prompt, and quickly
 tried="${XDG_CACHE_HOME:-$HOME/.cache}/slidepm/optional-packages-tried"
 if [ -n "$optional" ] && [ ! -e "$tried" ]; then
-  mkdir -p "$(dirname "$tried")" && touch "$tried"
+  { mkdir -p "$(dirname "$tried")" && touch "$tried"; } 2>/dev/null || true
   [ -n "$SUDO" ] && SUDO="sudo -n"
   echo "installing$optional (optional)"
   APT_QUICK="-o Acquire::Retries=0 -o Acquire::http::Timeout=20"
