@@ -368,9 +368,10 @@ class PluginBuildError(FreeFemNotFound):
 
 
 #: ff-c++ arguments of a plugin that can use a library beyond FreeFEM's: (files that must all
-#: exist, as glob patterns; arguments). Without those files the plugin builds as its fallback (slidepm_mumps.cpp:
-#: the script then uses FreeFEM's own solver). The MUMPS libraries are the ones FreeFEM loads;
-#: their header and link names come with Debian's libmumps-seq-dev (tools/install-freefem.sh).
+#: exist, as glob patterns; arguments). Without those files the plugin builds as its fallback
+#: (slidepm_mumps.cpp: the script then uses FreeFEM's own solver). The MUMPS libraries are the
+#: ones FreeFEM loads; their header and link names come with Debian's libmumps-seq-dev
+#: (tools/install-freefem.sh).
 PLUGIN_OPTIONAL_LIBRARIES = {
     "slidepm_mumps": (("/usr/include/dmumps_c.h", "/usr/include/mumps_seq/mpi.h",
                        "/usr/lib/*/libdmumps_seq.so"),
