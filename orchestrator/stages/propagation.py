@@ -316,10 +316,10 @@ def inputs_from(results: dict[str, StageResult], case: Case | None) -> dict:
     """The flow's inputs from the stages before it in this run: the triggered mass and the
     scene's boundary lines from the slope stage (HandOverError when they cannot be had)."""
     if "slope" in results and case is not None:
-        fig = results["slope"].values
-        if not fig.get("triggered_polygon"):
+        slope_values = results["slope"].values
+        if not slope_values.get("triggered_polygon"):
             raise HandOverError("the slope stage found no triggered mass: nothing to propagate")
-        failure = max((LineString(p) for p in fig["failure_surface"]), key=lambda g: g.length)
+        failure = max((LineString(p) for p in slope_values["failure_surface"]), key=lambda g: g.length)
         ground = geometry.ground_surface(slope_outline(case.data))
         prop = case.section("propagation")
         members = [m["polygon"] for m in case.section("structure")["members"]]
@@ -332,7 +332,7 @@ def inputs_from(results: dict[str, StageResult], case: Case | None) -> dict:
                                                ground_adhesion=prop["ground_adhesion"])
         except ValueError as exc:
             raise HandOverError(str(exc)) from None
-        mass, change = coupling.initial_mass(fig["triggered_polygon"], prop["mesh_size"])
+        mass, change = coupling.initial_mass(slope_values["triggered_polygon"], prop["mesh_size"])
         if abs(change) > 0.01:
             raise HandOverError(f"cleaning the triggered polygon changed its area by "
                                 f"{100 * change:.2g} %: refine propagation.mesh_size")
