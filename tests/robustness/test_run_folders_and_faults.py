@@ -251,15 +251,30 @@ def test_a_signal_stops_freefem_and_records_the_interruption(tmp_path, sig, code
     assert summary["stages"]["structure"]["signal"] == signal.Signals(sig).name
 
 
+def running(pid: int) -> bool:
+    """Whether process ``pid`` runs: it exists and is not a zombie (a killed process whose
+    parent died stays a zombie until init reaps it, which can take seconds under load)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False   # gone between the two looks
+    return state not in ("Z", "X")
+
+
 def outlives(pid: int, seconds: float) -> bool:
-    """Whether process ``pid`` still exists after ``seconds`` (then it is killed here)."""
+    """Whether process ``pid`` still runs after ``seconds`` (then it is killed here)."""
     for _ in range(int(seconds / 0.05)):
-        try:
-            os.kill(pid, 0)
-        except ProcessLookupError:
+        if not running(pid):
             return False
         time.sleep(0.05)
-    os.kill(pid, signal.SIGKILL)
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:
+        return False
     return True
 
 
@@ -313,15 +328,7 @@ def test_kill_9_of_slidepm_takes_freefem_with_it(tmp_path):
     child = int(pid_file.read_text())
     proc.kill()
     proc.wait()
-    for _ in range(40):
-        try:
-            os.kill(child, 0)
-        except ProcessLookupError:
-            break
-        time.sleep(0.05)
-    else:
-        os.kill(child, signal.SIGKILL)
-        pytest.fail("FreeFem++ outlived a kill -9 of slidepm")
+    assert not outlives(child, seconds=5.0), "FreeFem++ outlived a kill -9 of slidepm"
 
 
 def test_a_real_freefem_run_is_stopped_by_sigterm(tmp_path):
