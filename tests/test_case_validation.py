@@ -229,7 +229,8 @@ def test_coulomb_lines_reach_the_solver_and_stray_keys_name_the_fix():
 def test_the_exact_bingham_solver_reaches_the_script_and_refuses_what_it_cannot_solve():
     """rheology.solver = "augmented_lagrangian": propAlg with r = 2 K + tau_y x 1 s and the
     Taylor-Hood element by default; with a Newtonian or Herschel-Bulkley law, a pressure-dependent or zero yield stress or a
-    Coulomb line the case is refused, naming the key and the fix."""
+    Coulomb line the case is refused, naming the key and the fix, and so is a key of the exact
+    law (velocity_element, augmentation, alg_max_iterations) under the regularised solver."""
     from conftest import CASES
     from orchestrator.stages.propagation import rheology_params
 
@@ -258,7 +259,13 @@ def test_the_exact_bingham_solver_reaches_the_script_and_refuses_what_it_cannot_
          "propagation.rheology.yield_stress", "the law is Newtonian"),
         (exact + ['propagation.lines[1].condition="coulomb"', "propagation.lines[1].slip=0",
                   "propagation.lines[1].friction_angle=30"],
-         "propagation.lines[1].condition", 'solver = "regularised"'))
+         "propagation.lines[1].condition", 'solver = "regularised"'),
+        (exact[:1] + ['propagation.rheology.velocity_element="mini"'],
+         "propagation.rheology.velocity_element", "read only by the exact law"),
+        (exact[:1] + ["propagation.rheology.augmentation=50"],
+         "propagation.rheology.augmentation", "read only by the exact law"),
+        (["propagation.rheology.alg_max_iterations=50"],
+         "propagation.rheology.alg_max_iterations", "read only by the exact law"))
     for sets, key, words in refused:
         with pytest.raises(CaseError) as info:
             load_case(CASES / "flume-45" / "case.toml", sets)

@@ -845,10 +845,18 @@ def _check_exact_bingham(fname: str, prop: dict) -> list[Problem]:
 
 def _check_rheology(fname: str, prop: dict) -> list[Problem]:
     """[propagation.rheology]: a yield-stress law has its parameters (given, or from
-    [propagation.bingham]), a Bingham law takes n = 1, and the viscosity calibration stays
-    with the Newtonian law."""
+    [propagation.bingham]), a Bingham law takes n = 1, the exact law's keys go with the exact
+    law, and the viscosity calibration stays with the Newtonian law."""
     rheo, bingham = prop["rheology"], prop["bingham"]
     model, problems = rheo["model"], []
+    if rheo["solver"] != "augmented_lagrangian":
+        for key, default in (("augmentation", None), ("velocity_element", "taylor_hood"),
+                             ("alg_max_iterations", 200)):
+            if rheo.get(key) != default:
+                problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key],
+                                        f"is read only by the exact law, but rheology.solver is "
+                                        f'"{rheo["solver"]}"',
+                                        f'set rheology.solver = "augmented_lagrangian", or remove {key}'))
     given = [k for k in ("yield_stress", "consistency", "friction_angle") if rheo.get(k) is not None]
     if rheo["pressure_dependent"]:
         given.append("pressure_dependent")
