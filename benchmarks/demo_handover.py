@@ -1,13 +1,14 @@
 """The demo scene's verdict against the flow's time step and mesh: does the hand-over settle?
 
     python benchmarks/demo_handover.py [--out DIR] [--steps 0.02 0.01 0.005] [--meshes 0.18 0.15]
+        [--set KEY=VALUE ...]
 
 Runs cases/demo-scene once per setting under one output root (the slope stage runs once and is
 copied to the others), with the shipped time step on every mesh and the shipped mesh at every
 time step. Prints per run: the flow's steps and CPU time, the windowed peak, both load cases
 handed to the shed (the windowed peak's and the largest moment's: window end, resultant height,
 capacity/demand, damage class), the governing verdict, and its change against the shipped
-setting.
+setting. --set applies a case key to every run (e.g. an old path of the solver).
 """
 from __future__ import annotations
 
@@ -30,6 +31,7 @@ def main() -> int:
     ap.add_argument("--out", type=Path, default=None)
     ap.add_argument("--steps", nargs="+", type=float, default=[0.02, 0.01, 0.005])
     ap.add_argument("--meshes", nargs="+", type=float, default=[0.18, 0.15])
+    ap.add_argument("--set", action="append", default=[], help="a case key for every run")
     args = ap.parse_args()
     out = args.out or Path(tempfile.mkdtemp(prefix="slidepm-demo-"))
     shipped = load_case(CASE).section("propagation")
@@ -37,7 +39,7 @@ def main() -> int:
     settings += [(shipped["time_step"], h) for h in args.meshes if h != shipped["mesh_size"]]
     rows = []
     for dt, h in settings:
-        case = load_case(CASE, [f"propagation.time_step={dt}", f"propagation.mesh_size={h}"])
+        case = load_case(CASE, [f"propagation.time_step={dt}", f"propagation.mesh_size={h}"] + args.set)
         case.name = f"demo-scene-dt{dt:g}-h{h:g}"
         summary = run_case(case, out, echo=lambda _: None, make_figures=False)
         prop = summary["stages"]["propagation"]["values"]

@@ -37,7 +37,7 @@ def _base_params() -> dict:
         "propRegTime": 100.0, "propPicardTol": 1e-2, "propPicardMax": 30,
         "propRhoF": 1000.0, "propMuF": 1.0, "propCs0": 1.0, "propDrag": 0.0,
         "propGx": 0.0, "propGy": -9.81, "propSurfaceTension": 0.0,
-        "propDt": 0.01, "propTEnd": 0.1, "propMaxSteps": 100000, "propMoveFraction": 0.3, "propAttach": 0, "propAlg": 0, "propAlgR": 1.0, "propAlgMax": 200,
+        "propDt": 0.01, "propTEnd": 0.1, "propMaxSteps": 100000, "propMoveFraction": 0.3, "propAttach": 0, "propAreaNeutral": 0, "propAlg": 0, "propAlgR": 1.0, "propAlgMax": 200,
         "propAlgElement": 1,
         "propSteady": False,
         "propLineX0": [], "propLineY0": [], "propLineX1": [], "propLineY1": [],

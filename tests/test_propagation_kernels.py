@@ -355,3 +355,26 @@ def test_the_attach_kernel_gives_the_same_bits_as_its_freefem_loop(tmp_path):
     drop = {"run_time", "wall_clock_time", "time_split", "wall_time", "folder"}
     assert {k: v for k, v in r0.items() if k not in drop} == \
         {k: v for k, v in r1.items() if k not in drop}
+
+
+def test_an_area_neutral_snap_keeps_the_area(tmp_path):
+    """tests/data/area_neutral_snap.edp on hand-made polygons over the line y = 0 (decision 0015).
+    slpmAreaNeutralShift: a front node 0.01 m above the line, ahead of its contact node (0, 0),
+    with its other neighbour at (0.4, 0.5), lands at x = 0.5 - 0.01 x 0.4 / 0.5 = 0.492 (where the
+    polygon's area is unchanged) and nothing else moves; a node 0.01 m above the line between two
+    line nodes 1 m apart (a notch of 0.005 m2, which the normal snap alone adds) lands straight down,
+    and the free corner (1, 0.5) takes the area back, moved 0.005 / (|(-0.5, 0.5) - (1, 0)| / 2)
+    m along its area gradient, to (0.998, 0.494)."""
+    freefem.run_script("area_neutral_snap.edp", tmp_path, timeout=60,
+                       override_dirs=[Path(__file__).resolve().parent / "data"])
+    values = dict(line.split() for line in (tmp_path / "area_neutral_snap.txt").read_text().splitlines())
+    got = {key: float(value) for key, value in values.items()}
+    assert abs(got["front_area_change"]) < 1e-12
+    assert got["front_x"] == pytest.approx(0.492, abs=1e-12) and abs(got["front_y"]) < 1e-15
+    assert got["front_other_move"] == 0 and got["front_shifted"] == 1
+    assert abs(got["notch_area_change"]) < 1e-9          # the normal snap alone: +0.005 m2
+    assert got["notch_x"] == pytest.approx(0.5, abs=1e-15) and abs(got["notch_y"]) < 1e-15
+    assert got["notch_other_move"] == pytest.approx(0.005 / (0.5 * np.hypot(1.5, 0.5)), rel=1e-9)
+    # the corner's area gradient is (R - D) turned, (0.25, 0.75): it moves by -0.008 x that
+    assert got["notch_corner_x"] == pytest.approx(0.998, abs=1e-12)
+    assert got["notch_corner_y"] == pytest.approx(0.494, abs=1e-12)

@@ -4,7 +4,9 @@ flow and friction"): steady Stokes solves (propSteady) of a Bingham layer on a n
 incline, and a rigid (Bingham) block released on a Coulomb incline."""
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -454,3 +456,25 @@ def test_coulomb_bed_gives_the_same_step_in_the_compiled_and_the_scripts_solve(t
     for key in ("kinetic", "boundary_work", "viscous_dissipation"):
         assert runs[1]["energy"][key] == pytest.approx(runs[0]["energy"][key], rel=1e-7), key
     assert runs[1]["coulomb"]["state_changes"] == runs[0]["coulomb"]["state_changes"]
+
+
+def test_a_bingham_mass_landing_on_a_no_slip_bed_keeps_its_volume(tmp_path):
+    """The 65 deg flume's sand as a Bingham mass (Table 1, as benchmarks/flume_rheology.py) on a
+    no-slip bed, 1 s at 0.03 m, before it reaches the wall: the mass rolls onto the bed, and each
+    node that lands there is snapped. With area-neutral snaps (decision 0015) those snaps add
+    2.0 % of the area and the volume correction takes back 1.4 %; with the normal snap alone
+    (area_neutral_snaps = false, the default) they add 7.7 % and the correction 5.7 %
+    (benchmarks/landing_drift.py runs 3 s on three meshes)."""
+    from orchestrator.case import load_case
+    from orchestrator.stages import propagation
+
+    sets = ['propagation.rheology.model="bingham"', "propagation.correction_limit=0.5",
+            "propagation.end_time=1.0", "propagation.advanced.area_neutral_snaps=true"]
+    for k in (1, 2):
+        sets += [f'propagation.lines[{k}].condition="frictional"', f"propagation.lines[{k}].slip=0"]
+    case = load_case(Path(__file__).resolve().parent.parent / "cases" / "flume-65" / "case.toml", sets)
+    propagation.run(case, tmp_path / "flow")
+    result = json.loads((tmp_path / "flow" / "result.json").read_text())
+    assert result["arrival_time"] < 0                       # not at the wall yet
+    assert result["area_budget"]["snap"] < 0.03 * result["area_initial"]
+    assert abs(result["volume_correction_total"]) < 0.025

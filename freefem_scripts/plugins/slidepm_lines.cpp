@@ -17,6 +17,8 @@
 // Built with ff-c++ by orchestrator.freefem.build_plugin (make setup, or the first run that loads
 // it) into plugins/build/, and copied into each run folder's lib/.
 #pragma GCC optimize("fp-contract=off")
+#include <algorithm>
+#include <cmath>
 #include <vector>
 #include "ff++.hpp"
 #include "AFunction_ext.hpp"
@@ -129,6 +131,149 @@ long snapApproaching(KN<double> *const &pX, KN<double> *const &pY, KN<double> *c
     }
   }
   return count;
+}
+
+// A snap moves a boundary vertex along a line's normal onto the line, and the sliver between
+// its old and its new place enters or leaves the fluid: at each landing of a flow front on a bed
+// it closed the air wedge under the front's last edge (decision 0015).
+// slpmAreaNeutralShift(Th, CX, CY, L, par = [tolOn, capFraction, longest]): the boundary vertices
+// whose displacement C = (CX, CY), at most longest [m] and along the normal of one line, puts
+// them on that line, one after the other, each with the vertices before it at their new places
+// (the area is linear in one vertex, so each step is exact):
+// - a shift s along the line with grad_i(area) . (C + s t) = 0, when |s| is at most capFraction
+//   x the vertex's shortest boundary edge, the new place lies within the segment and on no other
+//   line (else s = 0);
+// - what the shift leaves is taken back by a free boundary vertex (not moved, on no line), the
+//   one with the largest area gradient in the first ring of the boundary (up to three edges away)
+//   that has one, moved along that gradient by at most capFraction x its shortest edge in all,
+//   and not behind any line.
+// No FreeFEM twin: propLinesKernel = 0 calls it too. Returns the vertices shifted.
+long areaNeutralShift(pmesh const &pTh, KN<double> *const &pCX, KN<double> *const &pCY,
+                      KN<double> *const &pL, KN<double> *const &pPar) {
+  const Mesh &Th = *pTh;
+  KN<double> &CX = *pCX, &CY = *pCY;
+  const KN<double> &L = *pL, &par = *pPar;
+  const long n = Th.nv, nl = lineCount(L);
+  if (CX.N() != n || CY.N() != n || par.N() < 3)
+    ExecError("slpmAreaNeutralShift: array sizes differ from the vertex count, or par is not [tolOn, cap, longest]");
+  const double tol = 10 * par[0], cap = par[1], longest = par[2];
+  std::vector<char> moved(n, 0);
+  bool any = false;
+  for (long i = 0; i < n; i++) { moved[i] = (CX[i] != 0 || CY[i] != 0); any = any || moved[i]; }
+  if (!any) return 0;
+  std::vector<double> shortest(n, 1e300);
+  std::vector<std::vector<long>> neighbours(n), triangles(n);
+  for (long e = 0; e < Th.neb; e++) {
+    const BoundaryEdge &be = Th.be(e);
+    const long a = Th(be[0]), b = Th(be[1]);
+    const double len = Norme2(R2(be[0]) - R2(be[1]));
+    shortest[a] = std::min(shortest[a], len);
+    shortest[b] = std::min(shortest[b], len);
+    neighbours[a].push_back(b);
+    neighbours[b].push_back(a);
+  }
+  std::vector<double> orient(Th.nt);
+  for (long t = 0; t < Th.nt; t++) {
+    const Triangle &T = Th[t];
+    const R2 p0 = T[0], p1 = T[1], p2 = T[2];
+    orient[t] = ((p1 - p0) ^ (p2 - p0)) > 0 ? 1.0 : -1.0;
+    for (int j = 0; j < 3; j++) {
+      const long i = Th(T[j]);
+      if (shortest[i] < 1e299) triangles[i].push_back(t);
+    }
+  }
+  // the vertices' current places: the moved ones at theirs once they are processed
+  std::vector<double> px(n), py(n);
+  for (long i = 0; i < n; i++) { px[i] = Th(i).x; py[i] = Th(i).y; }
+  auto gradient = [&](long i, double &gx, double &gy) {
+    gx = 0; gy = 0;
+    for (long t : triangles[i]) {
+      const Triangle &T = Th[t];
+      int j = 0;
+      while (Th(T[j]) != i) j++;
+      const long b = Th(T[(j + 1) % 3]), c = Th(T[(j + 2) % 3]);
+      gx += 0.5 * orient[t] * (py[b] - py[c]);
+      gy += 0.5 * orient[t] * (px[c] - px[b]);
+    }
+  };
+  auto linesAt = [&](double x, double y, long &first) {
+    int count = 0;
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double dd = distOf(l, x, y), ss = alongOf(l, x, y);
+      if (std::abs(dd) < tol && ss > -tol && ss < l.len + tol) { if (!count) first = k; count++; }
+    }
+    return count;
+  };
+  auto behindALine = [&](double x, double y, double depth) {
+    for (long k = 0; k < nl; k++) {
+      const Line l = lineAt(L, k);
+      const double dd = distOf(l, x, y), ss = alongOf(l, x, y);
+      if (dd < -tol && dd > -depth - tol && ss > 0 && ss < l.len) return true;
+    }
+    return false;
+  };
+  std::vector<double> used(n, 0.0);
+  long shifted = 0;
+  for (long i = 0; i < n; i++) {
+    if (!moved[i] || shortest[i] > 1e299) continue;
+    const double cn = std::sqrt(CX[i] * CX[i] + CY[i] * CY[i]);
+    if (cn > longest) continue;
+    const double tx = px[i] + CX[i], ty = py[i] + CY[i];
+    long k = -1;
+    const int on = linesAt(tx, ty, k);
+    if (on < 1) continue;
+    const Line l = lineAt(L, k);
+    if (std::abs(CX[i] * l.ny - CY[i] * l.nx) > 1e-9 * cn) continue;   // not a snap onto line k
+    double gx, gy;
+    gradient(i, gx, gy);
+    const double gt = gx * l.tx + gy * l.ty, gc = gx * CX[i] + gy * CY[i];
+    // no shift where it would exceed the cap or leave the segment: near a chord parallel to
+    // the line (gt -> 0) a clamped shift flipped between +cap and -cap with the rounding
+    double s = 0;
+    if (on == 1 && std::abs(gc) < cap * shortest[i] * std::abs(gt)) s = -gc / gt;
+    const double ss = alongOf(l, tx, ty);
+    if (ss + s < std::min(ss, 0.0) || ss + s > std::max(ss, l.len)) s = 0;
+    if (s != 0) {
+      long k2 = -1;
+      if (linesAt(tx + s * l.tx, ty + s * l.ty, k2) > 1 || behindALine(tx + s * l.tx, ty + s * l.ty, std::abs(s))) s = 0;
+    }
+    if (s != 0) { CX[i] += s * l.tx; CY[i] += s * l.ty; shifted++; }
+    const double rest = gx * CX[i] + gy * CY[i];
+    px[i] += CX[i]; py[i] += CY[i];
+    if (s != 0 || std::abs(rest) <= 1e-12 * std::abs(gc)) continue;
+    // the free boundary vertex that takes the rest back
+    long best = -1;
+    double bgx = 0, bgy = 0, bestG = 0;
+    std::vector<long> ring(1, i), seen(1, i);
+    for (int depth = 0; depth < 3 && best < 0; depth++) {
+      std::vector<long> next;
+      for (long v : ring)
+        for (long j : neighbours[v]) {
+          if (std::find(seen.begin(), seen.end(), j) != seen.end()) continue;
+          seen.push_back(j);
+          next.push_back(j);
+          if (moved[j] || used[j] >= cap * shortest[j]) continue;
+          long kj = -1;
+          if (linesAt(px[j], py[j], kj) > 0) continue;
+          double jx, jy;
+          gradient(j, jx, jy);
+          const double g2 = jx * jx + jy * jy;
+          if (g2 > bestG) { best = j; bestG = g2; bgx = jx; bgy = jy; }
+        }
+      ring.swap(next);
+    }
+    if (best < 0) continue;
+    double f = -rest / bestG;
+    const double reach = (cap * shortest[best] - used[best]) / std::sqrt(bestG);
+    f = std::max(-reach, std::min(reach, f));
+    const double nx = px[best] + f * bgx, ny = py[best] + f * bgy;
+    if (behindALine(nx, ny, std::abs(f) * std::sqrt(bestG))) continue;
+    CX[best] += f * bgx; CY[best] += f * bgy;
+    px[best] = nx; py[best] = ny;
+    used[best] += std::abs(f) * std::sqrt(bestG);
+  }
+  return shifted;
 }
 
 // propAssignLines (its first loop): a vertex within 10 tolOn of a line and within its segment
@@ -541,6 +686,7 @@ static void InitSlidepmLines() {
   Global.Add("slpmEdgeCuts", "(", new OneOperator5_<long, pA, pA, pA, pA, pA>(edgeCuts));
   Global.Add("slpmLineFields", "(", new OneOperator4_<long, pA, pA, pA, pA>(lineFields));
   Global.Add("slpmKeepOffLines", "(", new OneOperator6_<long, pA, pA, pA, pA, pA, pA>(keepOffLines));
+  Global.Add("slpmAreaNeutralShift", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(areaNeutralShift));
   Global.Add("slpmReleaseNodes", "(", new OneOperator5_<long, pA, pA, pA, pA, pA>(releaseNodes));
   Global.Add("slpmAttachNodes", "(", new OneOperator7_<long, pmesh, pA, pA, pA, pA, pA, pA>(attachNodes));
   Global.Add("slpmMergeShortEdges", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(mergeShortEdges));

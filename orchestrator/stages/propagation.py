@@ -290,6 +290,13 @@ PROP_ADVANCED = Section(
                                "it runs through and is projected back, which cuts off the area "
                                "it crossed). For yield-stress masses that come to rest on the "
                                "bed.", default=False),
+        "area_neutral_snaps": Key("bool", "A node snapped onto a line also moves along it, or "
+                                  "a free node nearby takes back the sliver, so that the fluid's "
+                                  "area stays (false: the sliver between the node and the line "
+                                  "enters or leaves the fluid). For yield-stress masses that "
+                                  "roll onto their bed, whose landing fronts otherwise drift the "
+                                  "volume (decision 0015 says why it is off by default).",
+                                  default=False),
         "penalty": Key("float", "Penalty factor of the nodal line conditions, times "
                        "(rho/dt + mu/h^2).", default=1.0e6, low=1.0e2, high=1.0e12),
         "min_quality": Key("float", "Remesh when the worst triangle's quality (1 equilateral, "
@@ -523,6 +530,7 @@ def advanced_params(advanced: dict, corner_hold: bool = True) -> dict:
     return {
         "propSnapTol": float(advanced["snap_tolerance"]),
         "propAttach": int(bool(advanced["attach_on_lines"])),
+        "propAreaNeutral": int(bool(advanced["area_neutral_snaps"])),
         "propPenalty": float(advanced["penalty"]),
         "propMinQual": float(advanced["min_quality"]),
         "propMaxStretch": float(advanced["max_stretch"]),
