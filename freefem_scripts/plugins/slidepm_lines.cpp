@@ -674,6 +674,29 @@ long retriangulationJitter(KN<double> *const &pX, KN<double> *const &pY, KN<doub
   return nOn;
 }
 
+// The smallest ratio, over the elements, of an element's signed area after the vertices move by
+// (CX, CY) (m) to its area before; <= 0 where an element inverts. FreeFEM's movemesh refuses a
+// move in which any element keeps less than 1e-6 of its own area (lgmesh.cpp, MoveMesh), and its
+// checkmovemesh only gives the smallest new area in m^2, which a large element can pass while it
+// collapses: the move checks of lib/propagation_lines.idp (propMoveValid) test both.
+double moveAreaRatio(pmesh const &pTh, KN<double> *const &pCX, KN<double> *const &pCY) {
+  const Mesh &Th = *pTh;
+  const KN<double> &CX = *pCX, &CY = *pCY;
+  if (CX.N() != Th.nv || CY.N() != Th.nv)
+    ExecError("slpmMoveAreaRatio: the move arrays' sizes differ from the vertex count");
+  double ratio = 1e300;
+  for (long t = 0; t < Th.nt; t++) {
+    const Triangle &K = Th[t];
+    const long i0 = Th(K[0]), i1 = Th(K[1]), i2 = Th(K[2]);
+    const R2 p0(K[0].x + CX[i0], K[0].y + CY[i0]), p1(K[1].x + CX[i1], K[1].y + CY[i1]),
+        p2(K[2].x + CX[i2], K[2].y + CY[i2]);
+    const double before = ((R2(K[1]) - R2(K[0])) ^ (R2(K[2]) - R2(K[0])));
+    const double after = ((p1 - p0) ^ (p2 - p0));
+    ratio = std::min(ratio, after / before);
+  }
+  return ratio;
+}
+
 }  // namespace
 
 static void InitSlidepmLines() {
@@ -687,6 +710,7 @@ static void InitSlidepmLines() {
   Global.Add("slpmLineFields", "(", new OneOperator4_<long, pA, pA, pA, pA>(lineFields));
   Global.Add("slpmKeepOffLines", "(", new OneOperator6_<long, pA, pA, pA, pA, pA, pA>(keepOffLines));
   Global.Add("slpmAreaNeutralShift", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(areaNeutralShift));
+  Global.Add("slpmMoveAreaRatio", "(", new OneOperator3_<double, pmesh, pA, pA>(moveAreaRatio));
   Global.Add("slpmReleaseNodes", "(", new OneOperator5_<long, pA, pA, pA, pA, pA>(releaseNodes));
   Global.Add("slpmAttachNodes", "(", new OneOperator7_<long, pmesh, pA, pA, pA, pA, pA, pA>(attachNodes));
   Global.Add("slpmMergeShortEdges", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(mergeShortEdges));
