@@ -5,8 +5,8 @@
 
 For each case: as shipped (Newtonian, Eq. 11's equivalent viscosity, a Navier slip bed), then the
 sand as a Bingham material with Table 1's parameters used directly (plastic viscosity 1 Pa s,
-yield stress c + p tan(phi) = 416 Pa with Eq. 11's mean pressure) on a no-slip bed and on Coulomb
-beds of the friction angles given (the flume's bed friction is not in the paper), and as a
+yield stress c + p tan(phi) with Eq. 11's mean pressure: 416 Pa at 45 deg, 248 Pa at 65 deg) on
+a no-slip bed and on Coulomb beds of the friction angles given (the flume's bed friction is not in the paper), and as a
 granular material (the yield stress p tan(phi) with the local pressure) on the first of them. Prints, per
 run: the arrival at the wall, the windowed peak and the residual force, the time steps, the
 linear solves per step, the run's CPU time per step and its net volume correction (a run the

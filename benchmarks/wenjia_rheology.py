@@ -52,14 +52,14 @@ def main() -> int:
     variants = [(f"{runs[name][0]}, {h:g} m", runs[name][1] + [f"propagation.mesh_size={h:g}"])
                 for h in (float(v) for v in args.mesh_sizes.split(","))
                 for name in args.runs.split(",")]
-    print("| law / bed, flow mesh | arrival [s] | windowed peak [MN/m] (time [s]) | force at the end [MN/m] | end [s] | volume correction | stopped |")
-    print("|---|---|---|---|---|---|---|")
+    print("| law / bed, flow mesh | arrival [s] | windowed peak [MN/m] (time [s]) | force at the end [MN/m] | end [s] | volume correction | steps / solves | solves at the iteration cap (misfit up to) | stopped |")
+    print("|---|---|---|---|---|---|---|---|---|")
     for k, (label, sets) in enumerate(variants):
         bingham = any("rheology" in s for s in sets)
         try:
             case = load_case(_case_file(out, bingham), base + sets)
         except CaseError as exc:
-            print(f"| {label} | refused: {str(exc).split(': ', 1)[-1][:150]} | | | | | |", flush=True)
+            print(f"| {label} | refused: {str(exc).split(': ', 1)[-1][:150]} | | | | | | | |", flush=True)
             continue
         case.name = f"wenjia-{k}"
         try:
@@ -73,8 +73,12 @@ def main() -> int:
         end_t, end_f = rows[-1]
         result = json.loads((out / case.name / "propagation" / "result.json").read_text())
         correction = 100 * result.get("volume_correction_total", float("nan"))
+        law = result.get("rheology", {})
+        capped = (f"{law['picard_capped_solves']} ({law['picard_capped_misfit_max']:.2f})"
+                  if "picard_capped_solves" in law else "")
         print(f"| {label} | {arrival:.1f} | {peak / 1e6:.2f} ({peak_t:.1f}) | {end_f / 1e6:.2f} | "
-              f"{end_t:.1f} | {correction:+.1f} % | {stopped} |", flush=True)
+              f"{end_t:.1f} | {correction:+.1f} % | {result.get('steps')} / {result.get('n_solves')} "
+              f"| {capped} | {stopped} |", flush=True)
     return 0
 
 

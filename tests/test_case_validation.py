@@ -190,7 +190,13 @@ def test_a_yield_stress_law_takes_its_parameters_from_the_bingham_section():
             (['propagation.rheology.model="bingham"', "propagation.rheology.friction_angle=30"],
              "propagation.rheology.friction_angle", "pressure_dependent = true"),
             (['propagation.rheology.model="bingham"', "propagation.bingham.viscosity=0"],
-             "propagation.rheology.consistency", "viscosity > 0")):
+             "propagation.rheology.consistency", "viscosity > 0"),
+            (['propagation.rheology.model="herschel_bulkley"', "propagation.rheology.flow_index=0.5"],
+             "propagation.rheology.consistency", "Pa s^n"),
+            (["propagation.rheology.flow_index=0.5"], "propagation.rheology.flow_index",
+             'rheology.model = "bingham"'),
+            (["propagation.rheology.regularisation_time=50"],
+             "propagation.rheology.regularisation_time", 'rheology.model = "bingham"')):
         with pytest.raises(CaseError) as info:
             load_case(CASES / "flume-45" / "case.toml", sets)
         text = str(info.value)
@@ -230,7 +236,8 @@ def test_the_exact_bingham_solver_reaches_the_script_and_refuses_what_it_cannot_
     """rheology.solver = "augmented_lagrangian": propAlg with r = 2 K + tau_y x 1 s and the
     Taylor-Hood element by default; with a Newtonian or Herschel-Bulkley law, a pressure-dependent or zero yield stress or a
     Coulomb line the case is refused, naming the key and the fix, and so is a key of the exact
-    law (velocity_element, augmentation, alg_max_iterations) under the regularised solver."""
+    law (velocity_element, augmentation, alg_max_iterations) under the regularised solver and a
+    key of the regularised law (regularisation_time, max_iterations) under the exact one."""
     from conftest import CASES
     from orchestrator.stages.propagation import rheology_params
 
@@ -265,7 +272,14 @@ def test_the_exact_bingham_solver_reaches_the_script_and_refuses_what_it_cannot_
         (exact[:1] + ["propagation.rheology.augmentation=50"],
          "propagation.rheology.augmentation", "read only by the exact law"),
         (["propagation.rheology.alg_max_iterations=50"],
-         "propagation.rheology.alg_max_iterations", "read only by the exact law"))
+         "propagation.rheology.alg_max_iterations", "read only by the exact law"),
+        (exact + ["propagation.rheology.regularisation_time=50"],
+         "propagation.rheology.regularisation_time", "read only by the regularised law"),
+        (exact + ["propagation.rheology.max_iterations=50"],
+         "propagation.rheology.max_iterations", "alg_max_iterations"),
+        (exact[:2] + ["propagation.rheology.consistency=2", "propagation.bingham.cohesion=0",
+                      "propagation.bingham.mean_pressure=0"],
+         "propagation.rheology.yield_stress", "the law is Newtonian"))
     for sets, key, words in refused:
         with pytest.raises(CaseError) as info:
             load_case(CASES / "flume-45" / "case.toml", sets)

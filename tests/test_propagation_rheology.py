@@ -91,16 +91,17 @@ def test_regularisation_error_shrinks_with_the_regularisation_time(tmp_path):
     assert excess[0] < 0.08 and excess[-1] < 0.03
 
 
-def block_on_coulomb_incline(folder, angle_deg, delta_deg):
+def block_on_coulomb_incline(folder, angle_deg, delta_deg, adhesion=0.0):
     """A 0.4 x 0.1 m block of a Bingham material too strong to yield under its own weight
-    (tau_y 5 kPa against about 1 kPa) released on a long incline with Coulomb friction delta."""
+    (tau_y 5 kPa against about 1 kPa) released on a long incline with Coulomb friction delta
+    and the line's adhesion [Pa]."""
     params = sliding_block(angle_deg=angle_deg, mu=10.0, t_end=0.5, propRheology=1,
                            propYieldStress=5000.0, propConsistency=10.0, propRegTime=10.0)
     a = math.radians(angle_deg)
     tx, ty, nx, ny = math.cos(a), -math.sin(a), math.sin(a), math.cos(a)
     set_lines(params, [(0.5 * nx, 0.5 * ny, 0.0, 0.0, FRICTIONLESS, 0),
                        (0.0, 0.0, 5.0 * tx, 5.0 * ty, FRICTIONLESS, 0, 0.0,
-                        (math.tan(math.radians(delta_deg)), 0.0))])
+                        (math.tan(math.radians(delta_deg)), adhesion))])
     result = run_propagation(folder, params)
     energy = energy_history(folder)
     speed = np.sqrt(2 * energy["kinetic_J_per_m"] / (1000.0 * result["area_initial"]))
@@ -166,6 +167,27 @@ def test_rigid_block_stays_on_a_coulomb_incline_steeper_than_its_friction(tmp_pa
     assert np.max(speed) < 1e-3
     assert result["coulomb"]["edges_sliding_last_solve"] == 0
     assert abs(result["energy"]["boundary_work"]) < 1e-4
+
+
+def test_a_coulomb_lines_adhesion_holds_a_block_up_to_its_closed_form_bound(tmp_path):
+    """delta = 0, adhesion c on a 30 deg incline: the 0.4 m long block of 0.04 m2 slides once its
+    weight along the bed, rho g A sin(a) = 196 N/m, exceeds c L: the threshold is c = 490.5 Pa.
+    At c = 300 Pa it slides at a = g sin(a) - c L / (rho A) = 1.905 m/s2 (frictionless: 4.905;
+    measured 0.1 % below at 0.1-0.5 s); at c = 700 Pa it stays (the regularised block's creep,
+    0.44 mm/s): only the edges at its two ends, where
+    the bed's traction concentrates, slide (4 of 16)."""
+    weight = RHO * G * 0.04 * math.sin(math.radians(30.0))
+    result, t, speed = block_on_coulomb_incline(tmp_path / "slides", 30.0, 0.0, adhesion=300.0)
+    acc = G * math.sin(math.radians(30.0)) - 300.0 * 0.4 / (RHO * 0.04)
+    assert weight / 0.4 == pytest.approx(490.5, rel=1e-3)
+    for at in (0.25, 0.5):
+        i = int(np.argmin(np.abs(t - at)))
+        assert speed[i] == pytest.approx(acc * t[i], rel=0.03), at
+    assert result["coulomb"]["edges_sliding_last_solve"] == result["coulomb"]["edges_last_solve"]
+    result, t, speed = block_on_coulomb_incline(tmp_path / "holds", 30.0, 0.0, adhesion=700.0)
+    assert np.max(speed) < 1e-3
+    coulomb = result["coulomb"]
+    assert coulomb["edges_sliding_last_solve"] <= coulomb["edges_last_solve"] // 4
 
 
 @pytest.mark.slow
@@ -251,8 +273,8 @@ def test_the_taylor_hood_slump_stops_nearer_the_closed_form(tmp_path):
 
 @pytest.mark.slow
 def test_the_taylor_hood_slump_comes_to_rest_near_the_closed_form(tmp_path):
-    """The Taylor-Hood slump above run on to 40 s: at rest (median node speed 2e-4 mm/s, none
-    above 1e-3 mm/s), its front at 0.935 x_f and its surface +2 / +5 / +4 / +2 % over the closed
+    """The Taylor-Hood slump above run on to 40 s: at rest (median node speed 2e-4 mm/s; allowed:
+    a median of 0.01 mm/s and 0.1 mm/s at any node), its front at 0.935 x_f and its surface +2 / +5 / +4 / +2 % over the closed
     form at x / x_f = 0 / 0.2 / 0.4 / 0.6. The mini element stops at 0.87 x_f and +5-10 %. The
     closed form is the shallow limit: the 2D deposit, 0.08 as thick as it is long, keeps a gap
     of that order (decision 0014). 5 min."""
@@ -391,7 +413,7 @@ def test_granular_layer_flows_on_the_gravity_left_over_by_its_friction(tmp_path)
     speed 0.906 m/s. Measured: +0.13 %, profile within 0.24 % of it (a 2 m layer: +2.2 %, its
     slumping ends)."""
     result, s, d, u = granular_film(tmp_path / "flows", 30.0, 20.0)
-    assert result["rheology"]["yield_friction"] == pytest.approx(math.tan(math.radians(20.0)))
+    assert result["rheology"]["yield_friction_tan"] == pytest.approx(math.tan(math.radians(20.0)))
     a = math.radians(30.0)
     drive = RHO * G * (math.sin(a) - math.cos(a) * math.tan(math.radians(20.0)))
     surface = drive * DEPTH**2 / (2 * MU_B)
@@ -439,6 +461,40 @@ def test_power_law_layer_follows_its_closed_form(tmp_path, flow_index):
     top = centre & (d > DEPTH - 1e-6)
     assert u[top].mean() == pytest.approx(surface, rel=0.03)
     assert np.max(np.abs(u[centre] - profile)) < 0.06 * surface
+
+
+def test_herschel_bulkley_layer_flows_as_a_plug_over_a_power_law_layer(tmp_path):
+    """Herschel-Bulkley with n = 0.5, K = 100 Pa s^0.5 and tau_y = half the bed stress: sheared
+    below h0 = h - tau_y / (rho g sin a) = h / 2 with tau_y + K gd^n = rho g sin(a) (h - y), so
+    u(y) = n / (n + 1) (rho g sin a / K)^(1/n) [h0^(1 + 1/n) - (h0 - y)^(1 + 1/n)] and the plug
+    above at 0.100 m/s (8 m long layer, h 0.01 m, m 100 s). Measured: surface +0.2 %, profile
+    within 1.8 % of the plug speed, the plug's upper half within 1.2 % of one speed (on a 4 m
+    layer +1.7 %, 3.4 %, 3.4 %: the layer's free ends, as for the Bingham plug). Without the
+    yield stress the surface moves 8 times as fast; a Bingham layer of plastic viscosity K at
+    0.61 times the speed."""
+    n, consistency = 0.5, 100.0
+    tau = 0.5 * DRIVE * DEPTH
+    params = film_on_incline(alpha_deg=ALPHA, depth=DEPTH, length=8.0, h=0.01, mu=consistency,
+                             rho=RHO, propRheology=2, propYieldStress=tau,
+                             propConsistency=consistency, propFlowIndex=n,
+                             propRegTime=100.0, propPicardTol=1e-3, propPicardMax=150)
+    folder = tmp_path / "hb"
+    result = run_propagation(folder, params)
+    assert result["rheology"]["picard_capped_solves"] == 0
+    s, d, u, _ = film_in_slope_frame(folder, ALPHA)
+    d = np.clip(d, 0.0, DEPTH)
+    h0 = DEPTH - tau / DRIVE
+    scale = n / (n + 1) * (DRIVE / consistency) ** (1 / n)
+    centre = np.abs(s) < 0.3
+    y = np.minimum(d[centre], h0)
+    profile = scale * (h0 ** (1 + 1 / n) - (h0 - y) ** (1 + 1 / n))
+    plug_speed = scale * h0 ** (1 + 1 / n)
+    assert plug_speed == pytest.approx(0.1002, rel=1e-3)
+    top = centre & (d > DEPTH - 1e-6)
+    plug = centre & (d > DEPTH - 0.5 * tau / DRIVE)
+    assert u[top].mean() == pytest.approx(plug_speed, rel=0.01)
+    assert np.max(np.abs(u[centre] - profile)) < 0.03 * plug_speed
+    assert np.ptp(u[plug]) < 0.02 * plug_speed
 
 
 def test_coulomb_bed_gives_the_same_step_in_the_compiled_and_the_scripts_solve(tmp_path):

@@ -54,12 +54,15 @@ OUTPUTS = [
     force_per_width("peak_viscous_force", "viscous part at the peak"),
     force_per_width("residual_force", "residual force at rest", study=True),
     Output("equivalent_viscosity", "equivalent Newtonian viscosity (a yield-stress law: "
-           "its consistency)", "Pa s"),
+           "its consistency, in Pa s^n for herschel_bulkley)", "Pa s"),
     Output("rheology", "law of the flow (model, yield_stress_Pa, consistency_Pa_s_n, "
-           "flow_index, regularisation_time_s) and its iterations per step (regularised: "
-           "picard_iterations_mean, _max, picard_capped_solves; augmented_lagrangian: solver, "
-           "velocity_element, "
-           "augmentation_Pa_s, iterations_mean, _max, capped_solves)", "SI"),
+           "flow_index, iteration_tolerance; regularised: yield_friction_tan (tan of the "
+           "pressure-dependent part's angle), regularisation_time_s, yield_stress_max_Pa, "
+           "viscosity_at_rest_Pa_s, max_iterations and, per solve (propSolve call), "
+           "picard_iterations_mean, _max, picard_capped_solves, picard_capped_misfit_max; "
+           "augmented_lagrangian: solver, velocity_element, augmentation_Pa_s, "
+           "alg_max_iterations and, per solve, iterations_mean, _max, capped_solves, "
+           "capped_residual_max_Pa)", "SI"),
     Output("coulomb", "Coulomb lines: their number, the edges sliding at the end, the "
            "stick-slip changes and the iterations per step", "-"),
     Output("bingham_calibration", "Bingham calibration (Eqs. 10-11)", "SI"),
@@ -76,7 +79,7 @@ OUTPUTS = [
 #: Every other field of its result (outputs.FIELDS).
 FIELDS = [
     Output("stage", "stage that wrote the result"),
-    Output("steady", "a steady solve (propagation.steady), not a time history"),
+    Output("steady", "a steady solve (the script parameter propSteady, set by the solver tests only), not a time history"),
     Output("max_speed", "steady solve: largest speed", "m/s"),
     Output("wall_force", "steady solve: pressure force on the wall", "N/m"),
     Output("area_initial", "area of the mass at the start", "m2"),
@@ -105,7 +108,7 @@ FIELDS = [
     Output("t_end", "simulated time reached", "s"),
     Output("dt_max", "largest time step", "s"),
     Output("dt_limit_min", "smallest time step limit (CFL, deformation)", "s"),
-    Output("n_solves", "linear solves"),
+    Output("n_solves", "solves of a step's flow (propSolve calls; under a yield-stress law each is one or more linear solves)"),
     Output("n_release_solves", "solves repeated after nodes left a line (or, attach_on_lines, were put on one)"),
     Output("n_factorisations", "factorisations of the compiled step's system (the rest of n_solves corrected one)"),
     Output("n_release_updates", "re-solves after releases done by correcting the last factorisation"),
@@ -198,7 +201,8 @@ PROP_RHEOLOGY = Section(
         "yield_stress": Key("float", "Yield stress tau_y (with pressure_dependent: its constant "
                             "part); default: c + p tan(phi) from [propagation.bingham] "
                             "(cohesion, friction_angle and mean_pressure, as in Eq. 11), or c "
-                            "with pressure_dependent.", unit="Pa", optional=True, low=0.0),
+                            "with pressure_dependent. With phases = 2 it is the solid phase's: "
+                            "the mixture yields at C_s tau_y.", unit="Pa", optional=True, low=0.0),
         "pressure_dependent": Key("bool", "A granular (Drucker-Prager-like) yield stress: "
                                   "tau_y = yield_stress + p tan(friction_angle) with p the local "
                                   "pressure, instead of one value for the whole mass.",
@@ -207,7 +211,8 @@ PROP_RHEOLOGY = Section(
                               "default: [propagation.bingham].friction_angle.", unit="deg",
                               optional=True, low=0.0, high=80.0),
         "consistency": Key("float", "Consistency K (bingham: the plastic viscosity); default: "
-                           "[propagation.bingham].viscosity.", unit="Pa s^n", optional=True,
+                           "[propagation.bingham].viscosity (Pa s; so herschel_bulkley with "
+                           "flow_index != 1 must give it).", unit="Pa s^n", optional=True,
                            low=0.0, low_open=True),
         "flow_index": Key("float", "Flow index n (herschel_bulkley; bingham takes 1).",
                           default=1.0, low=0.1, high=2.0),
@@ -238,16 +243,18 @@ PROP_RHEOLOGY = Section(
                                 "triangle; a slump comes to rest within its aspect ratio of "
                                 "the shallow closed-form deposit (decision 0014). mini: the P1b "
                                 "element of the other laws, compiled and 4-14 times cheaper, "
-                                "but its plastic stresses lock: a deposit stops 8-10 % thicker "
+                                "but its plastic stresses lock: a deposit stops 7-10 % thicker "
                                 "than the critical one.",
                                 default="taylor_hood", choices=("taylor_hood", "mini")),
         "alg_max_iterations": Key("int", "augmented_lagrangian: most iterations (one "
                                   "back-substitution each) of one solve; the solves that reach "
                                   "it are counted in result.json rheology.capped_solves.",
                                   default=200, low=1, high=5000),
-        "max_iterations": Key("int", "Most solves of one step's viscosity (and Coulomb state); "
-                              "the steps that reach it are counted in result.json "
-                              "rheology.picard_capped_solves.",
+        "max_iterations": Key("int", "Most solves of one step's viscosity (and Coulomb state; "
+                              "regularised law and Newtonian flows with Coulomb lines); the "
+                              "solves that reach it are counted in result.json "
+                              "rheology.picard_capped_solves (a Newtonian flow: "
+                              "coulomb.capped_solves).",
                               default=30, low=1, high=500),
     },
 )
@@ -319,7 +326,8 @@ PROP_ADVANCED = Section(
         "release_solves": Key("int", "At most so many re-solves of a step after nodes were "
                               "released from their lines (0: none; a released node keeps that "
                               "step's velocity along its line).", default=3, low=0, high=10),
-        "release_update": Key("bool", "A one-phase step re-solved after releases corrects its "
+        "release_update": Key("bool", "A one-phase Newtonian step without Coulomb lines "
+                              "re-solved after releases corrects its "
                               "last factorisation by the released penalties (Woodbury; exact to "
                               "rounding) instead of factorising again (false: factorise again).",
                               default=True),
@@ -824,7 +832,8 @@ def _check_exact_bingham(fname: str, prop: dict) -> list[Problem]:
     bingham = prop["bingham"]
     no_yield = (rheo.get("yield_stress") == 0 or (
         rheo.get("yield_stress") is None and not rheo["pressure_dependent"]
-        and bingham.get("cohesion", 0.0) == 0 and bingham.get("friction_angle") == 0))
+        and bingham.get("cohesion", 0.0) == 0
+        and (bingham.get("friction_angle") == 0 or bingham.get("mean_pressure") == 0)))
     if no_yield:
         problems.append(Problem(fname, "propagation.rheology.yield_stress",
                                 rheo.get("yield_stress", 0.0),
@@ -857,6 +866,15 @@ def _check_rheology(fname: str, prop: dict) -> list[Problem]:
     law, and the viscosity calibration stays with the Newtonian law."""
     rheo, bingham = prop["rheology"], prop["bingham"]
     model, problems = rheo["model"], []
+    regularised_only = (("regularisation_time", 10.0), ("max_iterations", 30))
+    if rheo["solver"] == "augmented_lagrangian" and model != "newtonian":
+        for key, default in regularised_only:
+            if rheo.get(key) != default:
+                problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key],
+                                        "is read only by the regularised law, but rheology.solver "
+                                        'is "augmented_lagrangian"',
+                                        f"remove {key} (the exact law's cap is alg_max_iterations), "
+                                        'or set rheology.solver = "regularised"'))
     if rheo["solver"] != "augmented_lagrangian":
         for key, default in (("augmentation", None), ("velocity_element", "taylor_hood"),
                              ("alg_max_iterations", 200)):
@@ -871,6 +889,8 @@ def _check_rheology(fname: str, prop: dict) -> list[Problem]:
     if rheo["solver"] != "regularised":
         given.append("solver")
     if model == "newtonian":
+        given += [k for k in ("flow_index", "regularisation_time")
+                  if rheo[k] != dict(regularised_only + (("flow_index", 1.0),))[k]]
         for key in given:
             problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key],
                                     "is set but the law is newtonian, which does not read it",
@@ -898,7 +918,13 @@ def _check_rheology(fname: str, prop: dict) -> list[Problem]:
                                 f"the {model} law has no yield stress",
                                 "give propagation.rheology.yield_stress in Pa, or "
                                 "[propagation.bingham] friction_angle (and cohesion)"))
-    if rheo.get("consistency") is None and not bingham.get("viscosity"):
+    if model == "herschel_bulkley" and rheo["flow_index"] != 1.0 and rheo.get("consistency") is None:
+        problems.append(Problem(fname, "propagation.rheology.consistency", _MISSING,
+                                f"a Herschel-Bulkley law with flow_index = {rheo['flow_index']} "
+                                "needs its consistency K in Pa s^n: [propagation.bingham] "
+                                "viscosity is in Pa s, a Bingham material's (n = 1)",
+                                "give propagation.rheology.consistency in Pa s^n"))
+    elif rheo.get("consistency") is None and not bingham.get("viscosity"):
         problems.append(Problem(fname, "propagation.rheology.consistency",
                                 bingham.get("viscosity", _MISSING),
                                 f"the {model} law has no consistency (plastic viscosity): "
