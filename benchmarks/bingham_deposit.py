@@ -31,7 +31,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
-from propagation_fixtures import read_csv, run_propagation, settling_box  # noqa: E402
+from propagation_fixtures import (deposit_height_ratios, read_csv, run_propagation,  # noqa: E402
+                                  settling_box)
 
 RHO, G, MU = 1000.0, 9.81, 5.0
 ELEMENTS = {"mini": 1, "taylor_hood": 2}
@@ -79,10 +80,7 @@ def deposit_figures(folder: Path, result: dict, tau: float) -> str:
     distance, height = 1.0 - np.array(nodes["x_m"]), np.array(nodes["y_m"])
     scale = math.sqrt(2 * tau / (RHO * G))
     runout = (1.5 * result["area_final"] / scale) ** (2 / 3)
-    ratios = []
-    for share in (0.0, 0.2, 0.4, 0.6, 0.8):
-        near = np.abs(distance - share * runout) < 0.01
-        ratios.append(np.max(height[near]) / (scale * math.sqrt(runout * (1 - share))))
+    ratios = deposit_height_ratios(distance, height, (0.0, 0.2, 0.4, 0.6, 0.8), runout, scale)
     speed = np.hypot(np.array(nodes["vx_m_per_s"]), np.array(nodes["vy_m_per_s"]))
     return (f"front {distance.max() / runout:5.3f} x_f  height/closed form at x/x_f 0-0.8 "
             + " ".join(f"{r:5.3f}" for r in ratios)

@@ -23,7 +23,8 @@ FRICTIONAL, FRICTIONLESS = 0, 1
 def default_params() -> dict:
     """Every parameter propagation.edp reads, with test defaults (SI units); the area predictor,
     pinch closure, corner hold, carried bubble, compiled step and [propagation.advanced] as the
-    case defaults set them."""
+    case defaults set them. The law's are test values, not the case defaults: propRegTime 100 s
+    (the case: 10 s) and propAlgElement 1, the mini element (the case: Taylor-Hood)."""
     advanced = {key: spec.default for key, spec in PROP_ADVANCED.keys.items()}
     return {**_base_params(), **advanced_params(advanced)}
 
@@ -270,3 +271,21 @@ def sliding_block(angle_deg=20.0, length=0.4, height=0.1, h=0.025, mu=50.0, rho=
                   (0.0, 0.0, 5.0 * tx, 5.0 * ty, FRICTIONLESS, 0, slip)])          # slip bed
     p.update(over)
     return p
+
+
+def deposit_height_ratios(distance, height, shares, runout: float, scale: float) -> "np.ndarray":
+    """A deposit's surface against the closed form h = scale sqrt(runout - x) (lengths in m):
+    at each share of the runout, the largest ratio over the nodes within 1 cm of that x of a
+    node's height to the closed form's at the node's own x (distance: from the wall). The
+    largest is the surface node's; taking the closed form at each node's x keeps its slope over
+    the window out of the ratio (the window's largest height over the closed form at its centre
+    read up to +4 % high near the front)."""
+    import numpy as np
+
+    distance, height = np.asarray(distance), np.asarray(height)
+    ratios = []
+    for share in shares:
+        near = np.abs(distance - share * runout) < 0.01
+        closed = scale * np.sqrt(np.maximum(runout - distance[near], 1e-12))
+        ratios.append(np.max(height[near] / closed))
+    return np.array(ratios)

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from propagation_fixtures import (FRICTIONLESS, energy_history, film_in_slope_frame,
-                                  film_on_incline, read_csv, run_propagation, set_lines,
-                                  settling_box, sliding_block)
+from propagation_fixtures import (FRICTIONLESS, deposit_height_ratios, energy_history,
+                                  film_in_slope_frame, film_on_incline, read_csv,
+                                  run_propagation, set_lines, settling_box, sliding_block)
 
 G, RHO, ALPHA, DEPTH, MU_B = 9.81, 1000.0, 30.0, 0.1, 10.0
 DRIVE = RHO * G * math.sin(math.radians(ALPHA))      # Pa/m, the along-slope weight per volume
@@ -60,6 +60,32 @@ def test_bingham_layer_flows_as_a_plug_over_a_sheared_layer(tmp_path):
     plug = centre & (d > DEPTH - 0.5 * tau / DRIVE)     # the upper half of the plug: rigid
     assert np.ptp(u[plug]) < 0.02 * plug_speed
     assert np.max(np.abs(un[centre])) < 0.01 * plug_speed
+
+
+def test_a_two_phase_mixture_yields_at_the_solid_share_of_the_yield_stress(tmp_path):
+    """Two phases of equal density and viscosity mu_B, locked together by a strong drag, the
+    solid (C_s = 0.6) a Bingham material of tau_y = 409 Pa: the mixture's stress is
+    C_s (tau_y + mu_B gd) + C_f mu_B gd, so it flows as a Bingham layer of yield stress
+    C_s tau_y (here half the bed stress) and plastic viscosity mu_B, the one-phase plug flow
+    above. Measured on a 0.02 m mesh (the two-phase solve iterates Picard only; 18 s): surface
+    -2.4 %, profile within 3.6 % of the plug speed (the solid alone, C_s = 1, on that mesh:
+    -1.9 %, 2.8 %; on 0.01 m at a tolerance of 1e-3: +0.86 %, 1.9 %, in 220 s). Had the mixture
+    yielded at tau_y itself its plug would move 9 times slower."""
+    cs = 0.6
+    tau = 0.5 * DRIVE * DEPTH / cs
+    params = film_on_incline(alpha_deg=ALPHA, depth=DEPTH, length=4.0, h=0.02, mu=MU_B, rho=RHO,
+                             propRheology=1, propYieldStress=tau, propConsistency=MU_B,
+                             propRegTime=30.0, propPicardTol=1e-2, propPicardMax=150,
+                             propPhases=2, propCs0=cs, propDrag=1.0e6, propMuF=MU_B, propRhoF=RHO)
+    folder = tmp_path / "mixture"
+    result = run_propagation(folder, params)
+    assert result["steady"] and result["rheology"]["picard_capped_solves"] == 0
+    s, d, u, un = film_in_slope_frame(folder, ALPHA)
+    centre = np.abs(s) < 0.3
+    profile, plug_speed = plug_profile(d[centre], cs * tau)
+    top = centre & (d > DEPTH - 1e-6)
+    assert u[top].mean() == pytest.approx(plug_speed, rel=0.04)
+    assert np.max(np.abs(u[centre] - profile)) < 0.05 * plug_speed
 
 
 def test_bingham_layer_thinner_than_the_plug_depth_stays_at_rest(tmp_path):
@@ -169,6 +195,42 @@ def test_rigid_block_stays_on_a_coulomb_incline_steeper_than_its_friction(tmp_pa
     assert abs(result["energy"]["boundary_work"]) < 1e-4
 
 
+def area_centroid(vtu_file) -> np.ndarray:
+    """The area centroid [m] of a flow snapshot's triangles."""
+    import meshio
+
+    mesh = meshio.read(vtu_file)
+    points, tri = mesh.points[:, :2], mesh.cells_dict["triangle"]
+    e1, e2 = points[tri[:, 1]] - points[tri[:, 0]], points[tri[:, 2]] - points[tri[:, 0]]
+    area = 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    return (area[:, None] * points[tri].mean(axis=1)).sum(axis=0) / area.sum()
+
+
+def test_a_coulomb_line_bounds_the_traction_by_the_viscous_normal_stress_too(tmp_path):
+    """A Newtonian block (500 Pa s) that spreads as it slides down a 30 deg Coulomb line, delta
+    20 deg, every bed edge sliding. Its momentum along and across the line gives, from rest,
+    s(t) + tan(delta) n(t) = g (sin a - tan(delta) cos a) t^2 / 2 for its centroid's
+    displacements s, n, whatever its deformation, if the friction is tan(delta) times the whole
+    normal stress p - 2 mu e_nn. Measured at 0.5 s: 0.4 % over (the centroid sinks 4.5 mm as
+    the block spreads). With the pressure alone as N the block slides 52 % too far."""
+    a, delta = math.radians(30.0), math.radians(20.0)
+    params = sliding_block(angle_deg=30.0, mu=500.0, t_end=0.5)
+    set_lines(params, [(0.5 * math.sin(a), 0.5 * math.cos(a), 0.0, 0.0, FRICTIONLESS, 0),
+                       (0.0, 0.0, 5.0 * math.cos(a), -5.0 * math.sin(a), FRICTIONLESS, 0, 0.0,
+                        (math.tan(delta), 0.0))])
+    folder = tmp_path / "spreading"
+    result = run_propagation(folder, params)
+    coulomb = result["coulomb"]
+    assert coulomb["edges_sliding_last_solve"] == coulomb["edges_last_solve"] > 10
+    snapshots = sorted(folder.glob("flow_*.vtu"))
+    move = area_centroid(snapshots[-1]) - area_centroid(snapshots[0])
+    along = move @ np.array([math.cos(a), -math.sin(a)])
+    across = move @ np.array([math.sin(a), math.cos(a)])
+    assert across < -0.002                                   # it spreads: the centroid sinks
+    expected = 0.5 * G * (math.sin(a) - math.tan(delta) * math.cos(a)) * 0.5**2
+    assert along + math.tan(delta) * across == pytest.approx(expected, rel=0.02)
+
+
 def test_a_coulomb_lines_adhesion_holds_a_block_up_to_its_closed_form_bound(tmp_path):
     """delta = 0, adhesion c on a 30 deg incline: the 0.4 m long block of 0.04 m2 slides once its
     weight along the bed, rho g A sin(a) = 196 N/m, exceeds c L: the threshold is c = 490.5 Pa.
@@ -211,10 +273,8 @@ def test_bingham_slump_approaches_the_critical_deposit(tmp_path):
     scale = math.sqrt(2 * tau / (rho * G))
     runout = (1.5 * result["area_final"] / scale) ** (2 / 3)
     assert 0.8 < distance.max() / runout < 1.02
-    for share in (0.0, 0.2, 0.4, 0.6, 0.8):
-        near = np.abs(distance - share * runout) < 0.01
-        assert np.max(height[near]) / (scale * math.sqrt(runout * (1 - share))) == \
-            pytest.approx(1.0, abs=0.12), share
+    ratios = deposit_height_ratios(distance, height, (0.0, 0.2, 0.4, 0.6, 0.8), runout, scale)
+    assert np.max(np.abs(ratios - 1.0)) < 0.12, ratios
 
 
 def exact_slump(folder, element, tau=20.0, t_end=10.0):
@@ -233,8 +293,7 @@ def exact_slump(folder, element, tau=20.0, t_end=10.0):
     distance, height = 1.0 - np.array(nodes["x_m"]), np.array(nodes["y_m"])
     scale = math.sqrt(2 * tau / (rho * G))
     runout = (1.5 * result["area_final"] / scale) ** (2 / 3)
-    ratios = [np.max(height[np.abs(distance - share * runout) < 0.01])
-              / (scale * math.sqrt(runout * (1 - share))) for share in (0.0, 0.2, 0.4, 0.6)]
+    ratios = deposit_height_ratios(distance, height, (0.0, 0.2, 0.4, 0.6), runout, scale)
     speed = np.hypot(np.array(nodes["vx_m_per_s"]), np.array(nodes["vy_m_per_s"]))
     return result, distance.max() / runout, np.array(ratios), speed
 
@@ -244,7 +303,7 @@ def test_the_exact_bingham_slump_comes_to_rest(tmp_path):
     on the mini element (velocity_element = "mini"): at 10 s its bulk is at rest, the median
     node speed 0.04 mm/s with under 1 % of the nodes above 1 mm/s, at the front's tip (the
     regularised law at m = 100 s: 0.23 mm/s, 68 of 272 nodes above 1 mm/s, still spreading).
-    Its deposit is the closed form's to 5-10 % at x / x_f = 0 / 0.2 / 0.4 / 0.6, the front short
+    Its deposit is the closed form's to 6-9 % at x / x_f = 0 / 0.2 / 0.4 / 0.6, the front short
     of it at 0.87 x_f: the mini element's plastic stresses lock (decision 0014; the Taylor-Hood
     test below). The energy budget closes with the augmented Lagrangian's viscous terms."""
     result, front, ratios, speed = exact_slump(tmp_path / "exact", 1)
@@ -257,8 +316,8 @@ def test_the_exact_bingham_slump_comes_to_rest(tmp_path):
 
 def test_the_taylor_hood_slump_stops_nearer_the_closed_form(tmp_path):
     """The exact-law slump above on the Taylor-Hood element (velocity_element = "taylor_hood",
-    the default): at 10 s the front is at 0.90 x_f (mini: 0.87) and the surface +4 / +5 / +6 /
-    +5 % over the closed form at x / x_f = 0 / 0.2 / 0.4 / 0.6 (mini: +5 to +10 %), and it is still
+    the default): at 10 s the front is at 0.91 x_f (mini: 0.87) and the surface +4 / +5 / +5 /
+    +4 % over the closed form at x / x_f = 0 / 0.2 / 0.4 / 0.6 (mini: +6 to +9 %), and it is still
     spreading slowly: the closed form is the shallow limit, and the 2D deposit of a layer 0.08
     as thick as it is long stops short of it (decision 0014, the frozen deposits). Its
     volume correction stays under 1 %, its energy budget within 2 %."""
@@ -273,9 +332,10 @@ def test_the_taylor_hood_slump_stops_nearer_the_closed_form(tmp_path):
 
 @pytest.mark.slow
 def test_the_taylor_hood_slump_comes_to_rest_near_the_closed_form(tmp_path):
-    """The Taylor-Hood slump above run on to 40 s: at rest (median node speed 2e-4 mm/s; allowed:
-    a median of 0.01 mm/s and 0.1 mm/s at any node), its front at 0.935 x_f and its surface +2 / +5 / +4 / +2 % over the closed
-    form at x / x_f = 0 / 0.2 / 0.4 / 0.6. The mini element stops at 0.87 x_f and +5-10 %. The
+    """The Taylor-Hood slump above run on to 40 s: at rest (median node speed 6e-4 mm/s; allowed:
+    a median of 0.01 mm/s and 0.1 mm/s at any node), its front at 0.928 x_f and its surface
+    +3 / +4 / +4 / +3 % over the closed form at x / x_f = 0 / 0.2 / 0.4 / 0.6. The mini element
+    stops at 0.87 x_f and +6-9 %. The
     closed form is the shallow limit: the 2D deposit, 0.08 as thick as it is long, keeps a gap
     of that order (decision 0014). 5 min."""
     result, front, ratios, speed = exact_slump(tmp_path / "taylor-hood-40", 2, t_end=40.0)
@@ -289,8 +349,8 @@ def test_the_taylor_hood_slump_comes_to_rest_near_the_closed_form(tmp_path):
 @pytest.mark.slow
 def test_the_taylor_hood_deposit_nears_the_closed_form_as_it_thins(tmp_path):
     """The Taylor-Hood slump with half the yield stress (10 Pa), run to 60 s: its deposit, 0.05
-    as thick as it is long (0.08 at 20 Pa), has nearly stopped (median node speed 0.009 mm/s)
-    at 0.953 x_f with its surface +2 to +3 % (20 Pa: 0.935 x_f, +2 to +5 %, test above). The
+    as thick as it is long (0.08 at 20 Pa), has nearly stopped (median node speed 0.004 mm/s)
+    at 0.952 x_f with its surface +2 to +3 % (20 Pa: 0.928 x_f, +3 to +4 %, test above). The
     gap closes about as fast as the aspect ratio: the closed form is the shallow limit. The
     mini element's front stays at 0.87 x_f at both yield stresses. 7 min."""
     result, front, ratios, speed = exact_slump(tmp_path / "taylor-hood-10pa", 2, tau=10.0,
@@ -368,24 +428,22 @@ def bingham_deposit(folder, factor, m, t_end=5.0):
     result = run_propagation(folder, params)
     nodes = read_csv(folder / "nodes_final.csv")
     distance, height = 1.0 - np.array(nodes["x_m"]), np.array(nodes["y_m"])
-    ratios = []
-    for share in np.linspace(0.0, 0.8, 9):
-        near = np.abs(distance - share * length) < 0.01
-        ratios.append(np.max(height[near]) / (factor * scale * math.sqrt(length * (1 - share))))
+    ratios = deposit_height_ratios(distance, height, np.linspace(0.0, 0.8, 9), length,
+                                   factor * scale)
     speed = read_csv(folder / "force.csv")["max_speed_m_per_s"][-1]
-    return result, distance.max(), np.array(ratios), speed
+    return result, distance.max(), ratios, speed
 
 
 def test_the_critical_bingham_deposit_is_a_rest_state(tmp_path):
     """The slump's closed-form deposit h = sqrt(2 tau_y (x_f - x) / (rho g)), released at rest,
-    stays: after 5 s its front and its surface are where they started within 1.5 % and it creeps
-    at 0.03 mm/s (m = 1000 s). At m = 100 s the creep is ten times faster: the regularisation's
-    share. A deposit 0.8 times as thick stays too: below the yield stress everywhere, it neither
+    stays: after 5 s its front is where it started within 1.5 % and its surface within 0.15 %,
+    and it creeps at 0.02 mm/s (m = 1000 s). At m = 100 s the creep is ten times faster, the
+    regularisation's share, and the surface moves by up to 1.4 % at the wall. A deposit 0.8 times as thick stays too: below the yield stress everywhere, it neither
     spreads nor thickens. A Newtonian law, or a yield stress taken too low, spreads both."""
     result, front, ratios, speed = bingham_deposit(tmp_path / "critical", 1.0, 1000.0)
     assert result["checks"]["ok"] and speed < 1e-4
     assert front == pytest.approx(0.604, rel=0.015)
-    assert np.max(np.abs(ratios - 1.0)) < 0.02, ratios
+    assert np.max(np.abs(ratios - 1.0)) < 0.005, ratios
     *_, speed_100 = bingham_deposit(tmp_path / "critical-m100", 1.0, 100.0)
     assert 5 * speed < speed_100 < 1e-3
     result, front, ratios, speed = bingham_deposit(tmp_path / "thin", 0.8, 100.0)
