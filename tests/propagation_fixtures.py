@@ -279,7 +279,7 @@ def deposit_height_ratios(distance, height, shares, runout: float, scale: float)
     node's height to the closed form's at the node's own x (distance: from the wall). The
     largest is the surface node's; taking the closed form at each node's x keeps its slope over
     the window out of the ratio (the window's largest height over the closed form at its centre
-    read up to +4 % high near the front)."""
+    read the closed-form deposit itself up to 1.3 % high, a slump up to 2 %)."""
     import numpy as np
 
     distance, height = np.asarray(distance), np.asarray(height)

@@ -194,7 +194,9 @@ def test_a_yield_stress_law_takes_its_parameters_from_the_bingham_section():
             (['propagation.rheology.model="herschel_bulkley"', "propagation.rheology.flow_index=0.5"],
              "propagation.rheology.consistency", "Pa s^n"),
             (["propagation.rheology.flow_index=0.5"], "propagation.rheology.flow_index",
-             'rheology.model = "bingham"'),
+             'rheology.model = "herschel_bulkley"'),
+            (["propagation.rheology.max_iterations=60"], "propagation.rheology.max_iterations",
+             "only for Coulomb lines"),
             (["propagation.rheology.regularisation_time=50"],
              "propagation.rheology.regularisation_time", 'rheology.model = "bingham"')):
         with pytest.raises(CaseError) as info:
@@ -279,7 +281,7 @@ def test_the_exact_bingham_solver_reaches_the_script_and_refuses_what_it_cannot_
          "propagation.rheology.max_iterations", "alg_max_iterations"),
         (exact[:2] + ["propagation.rheology.consistency=2", "propagation.bingham.cohesion=0",
                       "propagation.bingham.mean_pressure=0"],
-         "propagation.rheology.yield_stress", "the law is Newtonian"))
+         "propagation.bingham.mean_pressure", "the law is Newtonian"))
     for sets, key, words in refused:
         with pytest.raises(CaseError) as info:
             load_case(CASES / "flume-45" / "case.toml", sets)

@@ -382,11 +382,12 @@ def test_an_area_neutral_snap_keeps_the_area(tmp_path):
 
 def test_a_move_that_movemesh_would_refuse_is_seen(tmp_path):
     """tests/data/move_validity.edp: the corner (0, 0) of the unit square's two triangles moves to
-    (1 - 2e-8, 1e-8), next to the diagonal, which leaves its triangle 5e-9 m2 of its 0.5 m2. checkmovemesh's smallest
-    area passes the moves' absolute bound (1e-8 h^2 m2 for h >= 0.0007 m), but FreeFEM's movemesh
-    stops the run on it (an element under 1e-6 of its own area); slpmMoveAreaRatio gives the
-    share kept, 1e-8, which propMoveValid refuses (< 1e-5). An inverting move gives a negative
-    share, no move 1."""
+    (1 - 2e-8, 1e-8), next to the diagonal, which leaves its triangle 5e-9 m2 of its 0.5 m2.
+    checkmovemesh's smallest area passes the moves' absolute bound (1e-8 h^2 m2 for h < 0.7 m),
+    but FreeFEM's movemesh stops the run on it (an element under 1e-6 of its own area);
+    slpmMoveAreaRatio gives the share kept, 1e-8, which slpmMoveKeepsElements (propMoveValid)
+    refuses (<= 1e-5). Moved to (1 - 6e-5, 2e-5) the triangle keeps 4e-5, accepted. An
+    inverting move gives a negative share, no move 1."""
     freefem.run_script("move_validity.edp", tmp_path, timeout=60,
                        override_dirs=[Path(__file__).resolve().parent / "data"])
     values = dict(line.split() for line in (tmp_path / "move_validity.txt").read_text().splitlines())
@@ -395,5 +396,7 @@ def test_a_move_that_movemesh_would_refuse_is_seen(tmp_path):
     assert got["checkmovemesh_min_area"] == pytest.approx(kept, rel=1e-6)
     assert got["area_ratio"] == pytest.approx(kept / 0.5, rel=1e-6)
     assert got["movemesh_refused"] == 1
-    assert got["inverted_ratio"] == pytest.approx(-0.5, rel=1e-12)
-    assert got["unmoved_ratio"] == 1
+    assert got["sliver_kept"] == 0
+    assert got["small_ratio"] == pytest.approx(4.0e-5, rel=1e-6) and got["small_kept"] == 1
+    assert got["inverted_ratio"] == pytest.approx(-0.5, rel=1e-12) and got["inverted_kept"] == 0
+    assert got["unmoved_ratio"] == 1 and got["unmoved_kept"] == 1

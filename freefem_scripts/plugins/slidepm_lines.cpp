@@ -697,6 +697,12 @@ double moveAreaRatio(pmesh const &pTh, KN<double> *const &pCX, KN<double> *const
   return ratio;
 }
 
+// 1 if every element keeps more than 1e-5 of its own area after the move (CX, CY) (m), a
+// margin of ten over movemesh's own 1e-6; else 0 (propMoveValid).
+long moveKeepsElements(pmesh const &pTh, KN<double> *const &pCX, KN<double> *const &pCY) {
+  return moveAreaRatio(pTh, pCX, pCY) > 1.0e-5 ? 1 : 0;
+}
+
 }  // namespace
 
 static void InitSlidepmLines() {
@@ -711,6 +717,7 @@ static void InitSlidepmLines() {
   Global.Add("slpmKeepOffLines", "(", new OneOperator6_<long, pA, pA, pA, pA, pA, pA>(keepOffLines));
   Global.Add("slpmAreaNeutralShift", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(areaNeutralShift));
   Global.Add("slpmMoveAreaRatio", "(", new OneOperator3_<double, pmesh, pA, pA>(moveAreaRatio));
+  Global.Add("slpmMoveKeepsElements", "(", new OneOperator3_<long, pmesh, pA, pA>(moveKeepsElements));
   Global.Add("slpmReleaseNodes", "(", new OneOperator5_<long, pA, pA, pA, pA, pA>(releaseNodes));
   Global.Add("slpmAttachNodes", "(", new OneOperator7_<long, pmesh, pA, pA, pA, pA, pA, pA>(attachNodes));
   Global.Add("slpmMergeShortEdges", "(", new OneOperator5_<long, pmesh, pA, pA, pA, pA>(mergeShortEdges));

@@ -54,7 +54,7 @@ OUTPUTS = [
     force_per_width("peak_viscous_force", "viscous part at the peak"),
     force_per_width("residual_force", "residual force at rest", study=True),
     Output("equivalent_viscosity", "equivalent Newtonian viscosity (a yield-stress law: "
-           "its consistency, in Pa s^n for herschel_bulkley)", "Pa s"),
+           "its consistency)", "Pa s (Pa s^n for herschel_bulkley)"),
     Output("rheology", "law of the flow (model, yield_stress_Pa, consistency_Pa_s_n, "
            "flow_index, iteration_tolerance; regularised: yield_friction_tan (tan of the "
            "pressure-dependent part's angle), regularisation_time_s, yield_stress_max_Pa, "
@@ -835,11 +835,18 @@ def _check_exact_bingham(fname: str, prop: dict) -> list[Problem]:
         and bingham.get("cohesion", 0.0) == 0
         and (bingham.get("friction_angle") == 0 or bingham.get("mean_pressure") == 0)))
     if no_yield:
-        problems.append(Problem(fname, "propagation.rheology.yield_stress",
-                                rheo.get("yield_stress", 0.0),
+        if rheo.get("yield_stress") == 0:
+            key, value = "propagation.rheology.yield_stress", 0.0
+        elif bingham.get("friction_angle") == 0:
+            key, value = "propagation.bingham.friction_angle", 0.0
+        else:
+            key, value = "propagation.bingham.mean_pressure", 0.0
+        problems.append(Problem(fname, key, value,
                                 "the augmented Lagrangian measures its convergence against the "
-                                "yield stress, which is 0 here: the law is Newtonian",
-                                'give a yield stress > 0, or set rheology.model = "newtonian"'))
+                                "yield stress, which is 0 here (c + p tan(phi) with cohesion 0): "
+                                "the law is Newtonian",
+                                "give propagation.rheology.yield_stress > 0, or set "
+                                'rheology.model = "newtonian"'))
     if prop["phases"] != 1:
         problems.append(Problem(fname, "propagation.phases", prop["phases"],
                                 "the augmented Lagrangian runs in the one-phase step",
@@ -866,19 +873,18 @@ def _check_rheology(fname: str, prop: dict) -> list[Problem]:
     law, and the viscosity calibration stays with the Newtonian law."""
     rheo, bingham = prop["rheology"], prop["bingham"]
     model, problems = rheo["model"], []
-    regularised_only = (("regularisation_time", 10.0), ("max_iterations", 30))
+    default = {key: spec.default for key, spec in PROP_RHEOLOGY.keys.items()}
     if rheo["solver"] == "augmented_lagrangian" and model != "newtonian":
-        for key, default in regularised_only:
-            if rheo.get(key) != default:
+        for key in ("regularisation_time", "max_iterations"):
+            if rheo.get(key) != default[key]:
                 problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key],
                                         "is read only by the regularised law, but rheology.solver "
                                         'is "augmented_lagrangian"',
                                         f"remove {key} (the exact law's cap is alg_max_iterations), "
                                         'or set rheology.solver = "regularised"'))
     if rheo["solver"] != "augmented_lagrangian":
-        for key, default in (("augmentation", None), ("velocity_element", "taylor_hood"),
-                             ("alg_max_iterations", 200)):
-            if rheo.get(key) != default:
+        for key in ("augmentation", "velocity_element", "alg_max_iterations"):
+            if rheo.get(key) != default[key]:
                 problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key],
                                         f"is read only by the exact law, but rheology.solver is "
                                         f'"{rheo["solver"]}"',
@@ -889,13 +895,18 @@ def _check_rheology(fname: str, prop: dict) -> list[Problem]:
     if rheo["solver"] != "regularised":
         given.append("solver")
     if model == "newtonian":
-        given += [k for k in ("flow_index", "regularisation_time")
-                  if rheo[k] != dict(regularised_only + (("flow_index", 1.0),))[k]]
+        coulomb = (prop.get("ground_condition") == "coulomb"
+                   or any(line.get("condition") == "coulomb" for line in prop["lines"]))
+        read = ("flow_index", "regularisation_time") + (
+            () if coulomb else ("max_iterations", "iteration_tolerance"))
+        given += [k for k in read if rheo[k] != default[k]]
         for key in given:
-            problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key],
-                                    "is set but the law is newtonian, which does not read it",
-                                    f'set rheology.model = "bingham" (or "herschel_bulkley"), or '
-                                    f"remove {key}"))
+            law = '"herschel_bulkley"' if key == "flow_index" else '"bingham" (or "herschel_bulkley")'
+            why = ("is set but the law is newtonian, which does not read it"
+                   + ("" if key not in ("max_iterations", "iteration_tolerance")
+                      else " (it reads them only for Coulomb lines, and there are none)"))
+            problems.append(Problem(fname, f"propagation.rheology.{key}", rheo[key], why,
+                                    f"set rheology.model = {law}, or remove {key}"))
         return problems
     if rheo.get("friction_angle") is not None and not rheo["pressure_dependent"]:
         problems.append(Problem(fname, "propagation.rheology.friction_angle",
