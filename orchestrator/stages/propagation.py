@@ -54,7 +54,7 @@ OUTPUTS = [
     force_per_width("peak_viscous_force", "viscous part at the peak"),
     force_per_width("residual_force", "residual force at rest", study=True),
     Output("equivalent_viscosity", "equivalent Newtonian viscosity (a yield-stress law: "
-           "its consistency)", "Pa s (Pa s^n for herschel_bulkley)"),
+           "its consistency; in Pa s^n for herschel_bulkley)", "Pa s"),
     Output("rheology", "law of the flow (model, yield_stress_Pa, consistency_Pa_s_n, "
            "flow_index, iteration_tolerance; regularised: yield_friction_tan (tan of the "
            "pressure-dependent part's angle), regularisation_time_s, yield_stress_max_Pa, "
