@@ -816,6 +816,15 @@ def inputs_from(results: dict[str, StageResult], case: Case | None) -> dict:
     return {}
 
 
+def _coulomb_keys(prop: dict) -> list[str]:
+    """The case keys that set a Coulomb condition: boundary lines and the ground of a coupled run."""
+    keys = [f"propagation.lines[{k}].condition" for k, line in enumerate(prop["lines"])
+            if line.get("condition") == "coulomb"]
+    if prop.get("ground_condition") == "coulomb":
+        keys.append("propagation.ground_condition")
+    return keys
+
+
 def _check_exact_bingham(fname: str, prop: dict) -> list[Problem]:
     """rheology.solver = "augmented_lagrangian": what it solves (a Bingham law with a constant
     yield stress in one phase) and what it leaves to the regularised law."""
@@ -855,11 +864,7 @@ def _check_exact_bingham(fname: str, prop: dict) -> list[Problem]:
         problems.append(Problem(fname, "propagation.surface_tension", prop["surface_tension"],
                                 "the augmented Lagrangian's steps have no surface tension",
                                 f"set surface_tension = 0, or {fix}"))
-    coulomb = [f"propagation.lines[{k}].condition" for k, line in enumerate(prop["lines"])
-               if line.get("condition") == "coulomb"]
-    if prop.get("ground_condition") == "coulomb":
-        coulomb.append("propagation.ground_condition")
-    for where in coulomb:
+    for where in _coulomb_keys(prop):
         problems.append(Problem(fname, where, "coulomb",
                                 "a Coulomb line's bound needs the regularised law's viscosity "
                                 "(the augmented Lagrangian has none per triangle)",
@@ -895,10 +900,8 @@ def _check_rheology(fname: str, prop: dict) -> list[Problem]:
     if rheo["solver"] != "regularised":
         given.append("solver")
     if model == "newtonian":
-        coulomb = (prop.get("ground_condition") == "coulomb"
-                   or any(line.get("condition") == "coulomb" for line in prop["lines"]))
         read = ("flow_index", "regularisation_time") + (
-            () if coulomb else ("max_iterations", "iteration_tolerance"))
+            () if _coulomb_keys(prop) else ("max_iterations", "iteration_tolerance"))
         given += [k for k in read if rheo[k] != default[k]]
         for key in given:
             law = '"herschel_bulkley"' if key == "flow_index" else '"bingham" (or "herschel_bulkley")'
